@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Build the workspace and run the contact_release scenario end to end.
+# Extra arguments are passed to bringup; results go to out/contact_release/.
+set -eo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+bash scripts/setup.sh
+
+# install/setup.bash reads unset variables (COLCON_TRACE, ...): no `set -u`.
+set +u
+# shellcheck disable=SC1091
+source install/setup.bash
+# It puts only this workspace on AMENT_PREFIX_PATH; add the venv, which holds
+# the ROS wheels' ament index (sensor_msgs, rclpy, ...), as the underlay.
+export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$ROOT/.venv"
+
+BRINGUP=install/shoulder_sim/lib/shoulder_sim/bringup
+cmd=("$BRINGUP" --scenario contact_release --output-dir out/contact_release "$@")
+if [ ! -x "$BRINGUP" ]; then
+    echo "demo.sh: ERROR: $BRINGUP was not installed (is the 'bringup' entry point in src/shoulder_sim/setup.py?)." >&2
+    exit 1
+fi
+echo "demo.sh: ${cmd[*]}"
+rc=0
+"${cmd[@]}" || rc=$?
+if [ "$rc" -ne 0 ]; then
+    echo "demo.sh: ERROR: '${cmd[*]}' failed with exit code $rc." >&2
+    exit "$rc"
+fi
+echo "demo.sh: done; results in out/contact_release/"

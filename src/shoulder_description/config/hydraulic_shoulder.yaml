@@ -1,0 +1,86 @@
+# Hydraulic Shoulder: the robot's numbers, the one place where they live.
+#
+# Every entry is {value, unit, source}. The loader (shoulder_description.load_parameters)
+# checks each unit against the one it expects and converts degrees to radians.
+# Sources:
+#   "reference"  : ../shared/reference/hydraulic-shoulder.md (geometry from Taghirad's HSM code)
+#   "seed"       : Sadjadian & Taghirad, "Impedance Control of the Hydraulic Shoulder"
+#   "assumption" : our own default, no published source; override with your own YAML file.
+#
+# Frames (seed section III): base frame {A} at the rotation centre C, z0 normal to the plane of
+# the actuator base points, x0 along the bisector of angle A1-C-A4. Orientation R = Rz Ry Rx,
+# generalized coordinates theta = (theta_x, theta_y, theta_z).
+schema_version: 1
+
+geometry:
+  base_radius:               # l_b: distance of each actuator base point A_i from C
+    value: 0.20
+    unit: m
+    source: reference (Taghirad HSM code, l_b)
+  base_half_angle:           # alpha: half-angle of the base points about the x0 axis
+    value: 30.0
+    unit: deg
+    source: reference (Taghirad HSM code, alpha)
+  attachment_half_distance:  # l_d: half the distance P1-P2
+    value: 0.05
+    unit: m
+    source: reference (Taghirad HSM code, l_d)
+  attachment_offset:         # l_k: offset of P1, P2 below P along the body z axis
+    value: 0.01
+    unit: m
+    source: reference (Taghirad HSM code, l_k)
+  passive_limb_length:       # |CP|: C to the platform centre P along the body z axis (2 l_p)
+    value: 0.50
+    unit: m
+    source: reference (Taghirad HSM code, 2*l_p)
+
+body:                        # moving body: platform plus the arm it carries, rigid, rotating about C
+  mass:
+    value: 4.0
+    unit: kg
+    source: assumption
+  com_height:                # centre of mass on the body z axis, distance from C
+    value: 0.30
+    unit: m
+    source: assumption
+  inertia_com:               # inertia about the centre of mass, body axes
+    value: [[0.05, 0.0, 0.0],
+            [0.0, 0.05, 0.0],
+            [0.0, 0.0, 0.02]]
+    unit: kg*m^2
+    source: assumption
+
+gravity:                     # in the base frame (platform above the base)
+  value: [0.0, 0.0, -9.81]
+  unit: m/s^2
+  source: assumption
+
+actuators:
+  force_limits:              # [min, max] force each actuator can apply
+    value: [-1500.0, 1500.0]
+    unit: N
+    source: assumption
+  length_limits:             # [min, max] stroke, end stops
+    value: [0.36, 0.67]
+    unit: m
+    source: assumption
+  force_bandwidth:           # first-order force loop bandwidth (time constant 1/(2 pi f))
+    value: 50.0
+    unit: Hz
+    source: "assumption (McGill report: torque-control bandwidth over 50 Hz)"
+
+sensors:
+  length_noise_rms:          # LVDT
+    value: 1.0e-5
+    unit: m
+    source: assumption
+  force_noise_rms:           # Hall-effect force sensor
+    value: 2.0
+    unit: N
+    source: assumption
+
+workspace:
+  angle_limits:              # [min, max] of each of theta_x, theta_y, theta_z
+    value: [-30.0, 30.0]
+    unit: deg
+    source: "seed (section II, angles within -pi/6..pi/6)"

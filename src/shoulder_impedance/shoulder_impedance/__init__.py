@@ -1,0 +1,1 @@
+"""Impedance control of the Hydraulic Shoulder."""

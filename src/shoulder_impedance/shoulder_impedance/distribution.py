@@ -1,0 +1,62 @@
+"""Distribution of a generalized torque over the four (redundant) actuators.
+
+tau = (dl/dtheta)^T F has a one-dimensional family of solutions F = F0 + alpha n, where
+F0 = J (J^T J)^-1 tau is the minimum-norm solution (least total squared force, so least
+internal load between the four cylinders) and n spans the null space of J^T (internal
+forces that produce no torque).
+
+Choice: the minimum-norm solution. Only if it exceeds the actuators' force limits is alpha
+chosen to minimise the largest |F_i| (which still realises tau exactly); if even that exceeds
+the limits, the forces are clipped and the result is flagged as saturated.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoulder_kinematics.kinematics import ShoulderKinematics
+
+
+@dataclass(frozen=True)
+class Distribution:
+    forces: np.ndarray      # [N], actuators 1..4
+    saturated: bool         # clipped at the force limits: tau is not realised exactly
+    used_null_space: bool   # the min-norm solution was shifted along the null space
+
+
+class ForceDistribution:
+    def __init__(self, kinematics: ShoulderKinematics, force_limits):
+        self.kinematics = kinematics
+        self.f_min, self.f_max = (float(x) for x in force_limits)
+
+    def minimum_norm(self, theta, tau) -> np.ndarray:
+        """F0 = J (J^T J)^-1 tau with J = dl/dtheta (4x3)."""
+        j = self.kinematics.jacobian_theta(theta)
+        return j @ np.linalg.solve(j.T @ j, np.asarray(tau, float))
+
+    def null_space(self, theta) -> np.ndarray:
+        """Unit vector n with J^T n = 0 (internal forces)."""
+        j = self.kinematics.jacobian_theta(theta)
+        return np.linalg.svd(j.T)[2][-1]
+
+    def distribute(self, theta, tau) -> Distribution:
+        f0 = self.minimum_norm(theta, tau)
+        if np.all(f0 >= self.f_min) and np.all(f0 <= self.f_max):
+            return Distribution(f0, False, False)
+        n = self.null_space(theta)
+        # feasible alpha interval: f_min <= f0_i + alpha n_i <= f_max for all i
+        lo, hi = -np.inf, np.inf
+        for fi, ni in zip(f0, n):
+            if abs(ni) < 1e-12:
+                continue
+            a, b = (self.f_min - fi) / ni, (self.f_max - fi) / ni
+            lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
+        if lo <= hi and all(self.f_min <= fi <= self.f_max for fi, ni in zip(f0, n)
+                            if abs(ni) < 1e-12):
+            # inside the feasible interval pick the alpha with the smallest peak force
+            cand = np.linspace(lo, hi, 65)
+            peak = np.abs(f0[None, :] + cand[:, None] * n[None, :]).max(axis=1)
+            alpha = cand[int(np.argmin(peak))]
+            return Distribution(np.clip(f0 + alpha * n, self.f_min, self.f_max), False, True)
+        return Distribution(np.clip(f0, self.f_min, self.f_max), True, False)

@@ -1,0 +1,1 @@
+"""Kinematics of the Hydraulic Shoulder: forward kinematics and the FK-based estimator."""

@@ -1,0 +1,160 @@
+"""Rigid-body dynamics of the moving body in the generalized coordinates theta (seed eqs. 10-16).
+
+The moving body (platform plus carried arm) rotates about C with the description's mass m,
+centre of mass c (body frame) and inertia I_C about C (body axes). With the body-frame angular
+velocity omega_b = E_b(theta) theta_dot (E_b = R^T E):
+
+    T = 1/2 omega_b^T I_C omega_b = 1/2 theta_dot^T M(theta) theta_dot,  M = E_b^T I_C E_b   (11)
+    U = -m g . (R c)                                                                    (12)
+    M theta_ddot + V(theta, theta_dot) + G(theta) = tau - tau_e                         (14)
+    V = E_b^T (I_C E_b_dot theta_dot + omega_b x I_C omega_b)   (Euler's equations projected
+        onto theta; equal to the Christoffel-symbol form of the Lagrangian, tested)
+    G = dU/dtheta = -E^T ((R c) x m g)                                                  (16)
+    tau = (dl/dtheta)^T F   (generalized actuator torque, seed eq. 15 in theta coordinates)
+
+All torques here are generalized (conjugate to theta_dot), as the module
+shoulder_kinematics.rotation defines. tau_e follows the sign of seed eq. 14: it is the
+torque the platform exerts on its environment, so a positive tau_e drives theta negative.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from shoulder_description import ShoulderParameters
+from shoulder_kinematics.kinematics import ShoulderKinematics
+from shoulder_kinematics.rotation import (body_rate_matrix, body_rate_matrix_dot,
+                                          rotation_matrix)
+
+
+class ShoulderDynamics:
+    def __init__(self, params: ShoulderParameters, kinematics: ShoulderKinematics | None = None):
+        self.params = params
+        self.kinematics = kinematics if kinematics is not None else ShoulderKinematics(params)
+        self._i_c = np.array(params.inertia_about_c)
+        self._mc = params.mass * np.array(params.com_body)      # m c, body frame
+        self._g = np.array(params.gravity)
+        self._i_list = [[float(x) for x in row] for row in self._i_c]
+        self._mc_list = [float(x) for x in self._mc]
+        self._g_list = [float(x) for x in self._g]
+
+    # ------------------------------------------------------------------ model terms
+    def model(self, theta, theta_dot):
+        """(M, V, G) at (theta, theta_dot) in one evaluation.
+
+        Written out in floats (the numpy form of the same formulas is mass_matrix, coriolis
+        and gravity below): this runs every control period and in every integrator stage.
+        """
+        tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
+        dx, dy, dz = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])
+        cx, sx = math.cos(tx), math.sin(tx)
+        cy, sy = math.cos(ty), math.sin(ty)
+        cz, sz = math.cos(tz), math.sin(tz)
+        (i00, i01, i02), (_, i11, i12), (_, _, i22) = self._i_list
+        # E_b columns: e1 = (1, 0, 0), e2 = (0, cx, -sx), e3 = (-sy, sx cy, cx cy)
+        e3x, e3y, e3z = -sy, sx * cy, cx * cy
+        # I e1, I e2, I e3
+        a0, a1, a2 = i00, i01, i02
+        b0, b1, b2 = i01 * cx - i02 * sx, i11 * cx - i12 * sx, i12 * cx - i22 * sx
+        c0 = i00 * e3x + i01 * e3y + i02 * e3z
+        c1 = i01 * e3x + i11 * e3y + i12 * e3z
+        c2 = i02 * e3x + i12 * e3y + i22 * e3z
+        m00 = a0
+        m01 = b0
+        m02 = c0
+        m11 = cx * b1 - sx * b2
+        m12 = cx * c1 - sx * c2
+        m22 = e3x * c0 + e3y * c1 + e3z * c2
+        m = np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
+        # omega_b = E_b theta_dot; E_b_dot theta_dot (see rotation.body_rate_matrix_dot)
+        wx = dx - sy * dz
+        wy = cx * dy + sx * cy * dz
+        wz = -sx * dy + cx * cy * dz
+        px = -cy * dy * dz
+        py = -sx * dx * dy + (cx * cy * dx - sx * sy * dy) * dz
+        pz = -cx * dx * dy + (-sx * cy * dx - cx * sy * dy) * dz
+        # h = I p + omega_b x (I omega_b)
+        jx = i00 * wx + i01 * wy + i02 * wz
+        jy = i01 * wx + i11 * wy + i12 * wz
+        jz = i02 * wx + i12 * wy + i22 * wz
+        hx = i00 * px + i01 * py + i02 * pz + wy * jz - wz * jy
+        hy = i01 * px + i11 * py + i12 * pz + wz * jx - wx * jz
+        hz = i02 * px + i12 * py + i22 * pz + wx * jy - wy * jx
+        v = np.array([hx, cx * hy - sx * hz, e3x * hx + e3y * hy + e3z * hz])
+        # gravity: g_body = R^T g, tau_body = (m c) x g_body, G = -E_b^T tau_body
+        gx, gy, gz = self._g_list
+        r00, r01, r02 = cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx
+        r10, r11, r12 = sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx
+        r20, r21, r22 = -sy, cy * sx, cy * cx
+        gbx = r00 * gx + r10 * gy + r20 * gz
+        gby = r01 * gx + r11 * gy + r21 * gz
+        gbz = r02 * gx + r12 * gy + r22 * gz
+        mcx, mcy, mcz = self._mc_list
+        tbx = mcy * gbz - mcz * gby
+        tby = mcz * gbx - mcx * gbz
+        tbz = mcx * gby - mcy * gbx
+        g = np.array([-tbx, -(cx * tby - sx * tbz), -(e3x * tbx + e3y * tby + e3z * tbz)])
+        return m, v, g
+
+    def _gravity_torque(self, theta, eb) -> np.ndarray:
+        # gravity torque about C in body axes: c x (m R^T g); G = -E_b^T tau_grav_body
+        g_body = rotation_matrix(theta).T @ self._g
+        return -eb.T @ np.cross(self._mc, g_body)
+
+    def mass_matrix(self, theta) -> np.ndarray:
+        """M(theta), 3x3 symmetric positive definite [kg m^2]."""
+        eb = body_rate_matrix(theta)
+        return eb.T @ self._i_c @ eb
+
+    def coriolis(self, theta, theta_dot) -> np.ndarray:
+        """V(theta, theta_dot): Coriolis and centrifugal generalized torques [N m]."""
+        eb = body_rate_matrix(theta)
+        td = np.asarray(theta_dot, dtype=float)
+        wb = eb @ td
+        return eb.T @ (self._i_c @ (body_rate_matrix_dot(theta, td) @ td)
+                       + np.cross(wb, self._i_c @ wb))
+
+    def gravity(self, theta) -> np.ndarray:
+        """G(theta) = dU/dtheta [N m]."""
+        return self._gravity_torque(theta, body_rate_matrix(theta))
+
+    # ------------------------------------------------------------------ energy
+    def kinetic_energy(self, theta, theta_dot) -> float:
+        td = np.asarray(theta_dot, dtype=float)
+        return 0.5 * float(td @ self.mass_matrix(theta) @ td)
+
+    def potential_energy(self, theta) -> float:
+        """U = -m g . (R c), zero with the centre of mass at C's height [J]."""
+        return -float(self._g @ (rotation_matrix(theta) @ self._mc))
+
+    # ------------------------------------------------------------------ actuation
+    def actuator_torque(self, theta, forces) -> np.ndarray:
+        """Generalized torque of the four actuator forces: tau = (dl/dtheta)^T F [N m]."""
+        return self.kinematics.jacobian_theta(theta).T @ np.asarray(forces, dtype=float)
+
+    def forward_dynamics(self, theta, theta_dot, tau, tau_e=None) -> np.ndarray:
+        """theta_ddot = M^-1 (tau - V - G - tau_e) (seed eq. 14), all generalized torques."""
+        m, v, g = self.model(theta, theta_dot)
+        rhs = np.asarray(tau, dtype=float) - v - g
+        if tau_e is not None:
+            rhs = rhs - np.asarray(tau_e, dtype=float)
+        return solve_spd3(m, rhs)
+
+
+def solve_spd3(m, b) -> np.ndarray:
+    """Solve m x = b for a symmetric 3x3 m by cofactors (no LAPACK call for 3 unknowns)."""
+    (a11, a12, a13), (_, a22, a23), (_, _, a33) = m.tolist()
+    b1, b2, b3 = float(b[0]), float(b[1]), float(b[2])
+    c11 = a22 * a33 - a23 * a23
+    c12 = a13 * a23 - a12 * a33
+    c13 = a12 * a23 - a13 * a22
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    if not det > 0.0:
+        raise np.linalg.LinAlgError(f'matrix is not positive definite (det = {det})')
+    c22 = a11 * a33 - a13 * a13
+    c23 = a12 * a13 - a11 * a23
+    c33 = a11 * a22 - a12 * a12
+    return np.array([(c11 * b1 + c12 * b2 + c13 * b3) / det,
+                     (c12 * b1 + c22 * b2 + c23 * b3) / det,
+                     (c13 * b1 + c23 * b2 + c33 * b3) / det])

@@ -1,0 +1,298 @@
+"""Inverse and forward kinematics and Jacobians of the Hydraulic Shoulder.
+
+Geometry (seed eqs. 4-7): limb vector L_i = b_i - a_i with b_i = R u_i, u_i the moving
+attachment point of actuator i in the body frame from C (actuators 1, 2 at P1; 3, 4 at P2),
+a_i the base point; length l_i = |L_i|.
+
+Jacobians: row i of dl/domega is (b_i x s_i)^T, s_i = L_i / l_i; dl/dtheta = (dl/domega) E(theta).
+
+Forward kinematics: q_i = (|b_i|^2 + |a_i|^2 - l_i^2) / 2 = a_i . (R u_i) is linear in R12, R13,
+R22, R23 (a_i has no z part, u_i no x part). Sums and differences of q_1..q_4 give those four
+entries; unit norm and orthogonality of R's columns give the rest. Least squares
+(Gauss-Newton over all four lengths) then refines the orientation and yields a residual that
+measures how inconsistent the four lengths are.
+
+The scalar paths use plain floats (math module): for one orientation that is several times
+faster than small numpy arrays. The batched IK uses numpy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoulder_description import ShoulderParameters
+
+
+class KinematicsError(ValueError):
+    """Base class: the input cannot be mapped to a valid answer."""
+
+
+class InvalidLengthsError(KinematicsError):
+    """Lengths that are not four finite positive numbers."""
+
+
+class UnreachableLengthsError(KinematicsError):
+    """Lengths that no orientation of the mechanism produces."""
+
+
+class OutsideWorkspaceError(KinematicsError):
+    """An orientation outside the workspace (each angle within the description's limits)."""
+
+
+@dataclass(frozen=True)
+class FKResult:
+    theta: np.ndarray       # (theta_x, theta_y, theta_z) [rad]
+    residual: float         # RMS of l(theta) - l_measured over the four actuators [m]
+    iterations: int         # Gauss-Newton iterations used (0: closed form only)
+
+
+class ShoulderKinematics:
+    """Kinematics of one mechanism, built from its ShoulderParameters."""
+
+    def __init__(self, params: ShoulderParameters, *, workspace_tolerance: float = 1e-9,
+                 max_residual: float = 1e-3):
+        """workspace_tolerance [rad]: slack on the angle limits for FK results.
+
+        max_residual [m]: FK raises UnreachableLengthsError when the refined fit leaves a larger
+        RMS length mismatch (the four lengths disagree by far more than sensor noise).
+        """
+        self.params = params
+        a = params.base_points
+        u = params.platform_points
+        self._a = [tuple(float(x) for x in row) for row in a]
+        self._u = [tuple(float(x) for x in row) for row in u]
+        self._a_np = np.array(a)
+        self._u_np = np.array(u)
+        self._ld = params.attachment_half_distance
+        self._h = params.passive_limb_length - params.attachment_offset
+        self._s = params.base_radius * math.sin(params.base_half_angle)
+        self._c = params.base_radius * math.cos(params.base_half_angle)
+        # |b_i|^2 + |a_i|^2 is the same for all four actuators by symmetry; keep it general.
+        self._k = [sum(x * x for x in self._u[i]) + sum(x * x for x in self._a[i]) for i in range(4)]
+        self.angle_limits = params.angle_limits
+        self.workspace_tolerance = float(workspace_tolerance)
+        self.max_residual = float(max_residual)
+        self.length_limits = params.length_limits
+
+    # ------------------------------------------------------------------ inverse kinematics
+    @staticmethod
+    def _rot(tx: float, ty: float, tz: float):
+        cx, sx = math.cos(tx), math.sin(tx)
+        cy, sy = math.cos(ty), math.sin(ty)
+        cz, sz = math.cos(tz), math.sin(tz)
+        return (cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
+                sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
+                -sy, cy * sx, cy * cx)
+
+    def _limbs(self, tx: float, ty: float, tz: float):
+        """b_i and L_i as float tuples, plus R (row-major)."""
+        r = self._rot(tx, ty, tz)
+        out = []
+        for (ax, ay, az), (ux, uy, uz) in zip(self._a, self._u):
+            bx = r[0] * ux + r[1] * uy + r[2] * uz
+            by = r[3] * ux + r[4] * uy + r[5] * uz
+            bz = r[6] * ux + r[7] * uy + r[8] * uz
+            out.append((bx, by, bz, bx - ax, by - ay, bz - az))
+        return r, out
+
+    def lengths(self, theta) -> np.ndarray:
+        """Actuator lengths l_1..l_4 [m] for orientation theta (seed eqs. 4-7)."""
+        _, limbs = self._limbs(float(theta[0]), float(theta[1]), float(theta[2]))
+        return np.array([math.sqrt(lx * lx + ly * ly + lz * lz) for _, _, _, lx, ly, lz in limbs])
+
+    def lengths_batch(self, thetas) -> np.ndarray:
+        """Lengths for many orientations: thetas (N, 3) -> (N, 4) [m]."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        if th.shape[-1] != 3:
+            raise ValueError(f'thetas must have shape (N, 3), got {th.shape}')
+        cx, sx = np.cos(th[:, 0]), np.sin(th[:, 0])
+        cy, sy = np.cos(th[:, 1]), np.sin(th[:, 1])
+        cz, sz = np.cos(th[:, 2]), np.sin(th[:, 2])
+        r = np.empty((th.shape[0], 3, 3))
+        r[:, 0, 0] = cz * cy
+        r[:, 0, 1] = cz * sy * sx - sz * cx
+        r[:, 0, 2] = cz * sy * cx + sz * sx
+        r[:, 1, 0] = sz * cy
+        r[:, 1, 1] = sz * sy * sx + cz * cx
+        r[:, 1, 2] = sz * sy * cx - cz * sx
+        r[:, 2, 0] = -sy
+        r[:, 2, 1] = cy * sx
+        r[:, 2, 2] = cy * cx
+        b = np.einsum('njk,ik->nij', r, self._u_np)          # (N, 4, 3)
+        return np.linalg.norm(b - self._a_np[None, :, :], axis=2)
+
+    # ------------------------------------------------------------------ Jacobians
+    def _jacobians(self, tx: float, ty: float, tz: float):
+        """(lengths, dl/domega rows, dl/dtheta rows) as float lists (the hot path of FK)."""
+        cx, sx = math.cos(tx), math.sin(tx)
+        cy, sy = math.cos(ty), math.sin(ty)
+        cz, sz = math.cos(tz), math.sin(tz)
+        r = (cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
+             sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
+             -sy, cy * sx, cy * cx)
+        e0, e1, e2 = r[0], r[3], r[6]      # first column of E(theta) = first column of R
+        ls, jw, jt = [], [], []
+        for (ax, ay, az), (ux, uy, uz) in zip(self._a, self._u):
+            bx = r[0] * ux + r[1] * uy + r[2] * uz
+            by = r[3] * ux + r[4] * uy + r[5] * uz
+            bz = r[6] * ux + r[7] * uy + r[8] * uz
+            lx, ly, lz = bx - ax, by - ay, bz - az
+            li = math.sqrt(lx * lx + ly * ly + lz * lz)
+            inv = 1.0 / li
+            # b x s with s = L / l
+            wx = (by * lz - bz * ly) * inv
+            wy = (bz * lx - bx * lz) * inv
+            wz = (bx * ly - by * lx) * inv
+            ls.append(li)
+            jw.append((wx, wy, wz))
+            # times E = [col1(R), (-sz, cz, 0), (0, 0, 1)]
+            jt.append((wx * e0 + wy * e1 + wz * e2, cz * wy - sz * wx, wz))
+        return ls, jw, jt
+
+    def jacobian_omega(self, theta) -> np.ndarray:
+        """dl/domega (4x3) [m/rad]: l_dot = J omega, omega in the base frame (seed eq. 8)."""
+        return np.array(self._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))[1])
+
+    def jacobian_theta(self, theta) -> np.ndarray:
+        """dl/dtheta = (dl/domega) E(theta) (4x3) [m/rad]: l_dot = J_theta theta_dot."""
+        return np.array(self._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))[2])
+
+    def conditioning(self, theta) -> float:
+        """Inverse condition number sigma_min / sigma_max of dl/domega (0 = singular, 1 = ideal)."""
+        s = np.linalg.svd(self.jacobian_omega(theta), compute_uv=False)
+        return float(s[-1] / s[0])
+
+    # ------------------------------------------------------------------ forward kinematics
+    def _check_lengths(self, lengths):
+        try:
+            l1, l2, l3, l4 = (float(x) for x in lengths)
+        except (TypeError, ValueError) as exc:
+            raise InvalidLengthsError(f'expected four actuator lengths, got {lengths!r}') from exc
+        for i, li in enumerate((l1, l2, l3, l4)):
+            if not math.isfinite(li):
+                raise InvalidLengthsError(f'actuator_{i + 1} length is not finite ({li})')
+            if li <= 0.0:
+                raise InvalidLengthsError(f'actuator_{i + 1} length must be positive, got {li} m')
+        return l1, l2, l3, l4
+
+    def _closed_form(self, l1: float, l2: float, l3: float, l4: float):
+        k = self._k
+        q1 = 0.5 * (k[0] - l1 * l1)
+        q2 = 0.5 * (k[1] - l2 * l2)
+        q3 = 0.5 * (k[2] - l3 * l3)
+        q4 = 0.5 * (k[3] - l4 * l4)
+        s, c, ld, h = self._s, self._c, self._ld, self._h
+        # q1 = s A - c B, q2 = -s A - c B, q3 = -s C + c D, q4 = s C + c D with
+        # A = -ld R12 + h R13, B = -ld R22 + h R23, C = ld R12 + h R13, D = ld R22 + h R23.
+        A = (q1 - q2) / (2.0 * s)
+        B = -(q1 + q2) / (2.0 * c)
+        C = (q4 - q3) / (2.0 * s)
+        D = (q4 + q3) / (2.0 * c)
+        r12 = (C - A) / (2.0 * ld)
+        r13 = (A + C) / (2.0 * h)
+        r22 = (D - B) / (2.0 * ld)
+        r23 = (B + D) / (2.0 * h)
+        n3 = 1.0 - r13 * r13 - r23 * r23
+        if not n3 > 0.0:
+            raise UnreachableLengthsError(
+                f'lengths ({l1:.6g}, {l2:.6g}, {l3:.6g}, {l4:.6g}) m are unreachable: they imply '
+                f'a third rotation column of norm > 1 (R13^2 + R23^2 = {1.0 - n3:.6g})')
+        r33 = math.sqrt(n3)            # cos(theta_y) cos(theta_x) > 0 inside the workspace
+        r32 = -(r12 * r13 + r22 * r23) / r33   # column 2 orthogonal to column 3
+        n2 = math.sqrt(r12 * r12 + r22 * r22 + r32 * r32)
+        if not 0.5 < n2 < 1.5:
+            raise UnreachableLengthsError(
+                f'lengths ({l1:.6g}, {l2:.6g}, {l3:.6g}, {l4:.6g}) m are unreachable: they imply '
+                f'a second rotation column of norm {n2:.6g} instead of 1')
+        r12, r22, r32 = r12 / n2, r22 / n2, r32 / n2
+        # column 1 = column 2 x column 3
+        r11 = r22 * r33 - r32 * r23
+        r21 = r32 * r13 - r12 * r33
+        r31 = r12 * r23 - r22 * r13
+        ty = math.asin(max(-1.0, min(1.0, -r31)))
+        tx = math.atan2(r32, r33)
+        tz = math.atan2(r21, r11)
+        return tx, ty, tz
+
+    def _check_workspace(self, theta, what: str):
+        lo, hi = self.angle_limits
+        tol = self.workspace_tolerance
+        for name, t in zip(('theta_x', 'theta_y', 'theta_z'), theta):
+            if not (lo - tol <= t <= hi + tol):
+                raise OutsideWorkspaceError(
+                    f'{what}: {name} = {t:.6g} rad is outside the workspace '
+                    f'[{lo:.6g}, {hi:.6g}] rad')
+
+    def forward_closed_form(self, lengths) -> np.ndarray:
+        """Orientation from four lengths by the closed form alone (no refinement)."""
+        ls = self._check_lengths(lengths)
+        th = self._closed_form(*ls)
+        self._check_workspace(th, 'forward kinematics')
+        return np.array(th)
+
+    def forward(self, lengths, *, refine: bool = True, max_iterations: int = 3,
+                tolerance: float = 1e-11) -> FKResult:
+        """Orientation from four lengths: closed form, then Gauss-Newton over all four lengths.
+
+        The closed form is exact for consistent lengths, so noise-free input converges in one
+        step; with 10 um sensor noise two steps reach the least-squares optimum to ~1e-12 rad.
+        Iteration stops when the step's 1-norm is below ``tolerance`` [rad].
+
+        Raises InvalidLengthsError (NaN, inf, non-positive), UnreachableLengthsError (no
+        orientation fits, or the fit leaves an RMS mismatch above max_residual) or
+        OutsideWorkspaceError (the orientation found is outside the angle limits).
+        """
+        ls = self._check_lengths(lengths)
+        tx, ty, tz = self._closed_form(*ls)
+        it = 0
+        while True:
+            lf, _, jt = self._jacobians(tx, ty, tz)
+            r = [lf[i] - ls[i] for i in range(4)]
+            if not refine or it >= max_iterations:
+                break
+            # normal equations (J^T J) d = -J^T r, 3x3 solved by Cramer's rule
+            a11 = a12 = a13 = a22 = a23 = a33 = g1 = g2 = g3 = 0.0
+            for (j1, j2, j3), ri in zip(jt, r):
+                a11 += j1 * j1
+                a12 += j1 * j2
+                a13 += j1 * j3
+                a22 += j2 * j2
+                a23 += j2 * j3
+                a33 += j3 * j3
+                g1 -= j1 * ri
+                g2 -= j2 * ri
+                g3 -= j3 * ri
+            c11 = a22 * a33 - a23 * a23
+            c12 = a13 * a23 - a12 * a33
+            c13 = a12 * a23 - a13 * a22
+            det = a11 * c11 + a12 * c12 + a13 * c13
+            if det <= 0.0:
+                raise UnreachableLengthsError('forward kinematics: singular Jacobian')
+            c22 = a11 * a33 - a13 * a13
+            c23 = a12 * a13 - a11 * a23
+            c33 = a11 * a22 - a12 * a12
+            d1 = (c11 * g1 + c12 * g2 + c13 * g3) / det
+            d2 = (c12 * g1 + c22 * g2 + c23 * g3) / det
+            d3 = (c13 * g1 + c23 * g2 + c33 * g3) / det
+            tx += d1
+            ty += d2
+            tz += d3
+            it += 1
+            if abs(d1) + abs(d2) + abs(d3) < tolerance:
+                lf = self._jacobians(tx, ty, tz)[0]
+                r = [lf[i] - ls[i] for i in range(4)]
+                break
+        residual = math.sqrt(0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]))
+        if residual > self.max_residual:
+            raise UnreachableLengthsError(
+                f'lengths ({ls[0]:.6g}, {ls[1]:.6g}, {ls[2]:.6g}, {ls[3]:.6g}) m are inconsistent: '
+                f'the best orientation leaves an RMS mismatch of {residual:.3g} m '
+                f'(limit {self.max_residual:.3g} m)')
+        self._check_workspace((tx, ty, tz), 'forward kinematics')
+        return FKResult(theta=np.array([tx, ty, tz]), residual=residual, iterations=it)
+
+    def in_workspace(self, theta) -> bool:
+        lo, hi = self.angle_limits
+        return all(lo <= float(t) <= hi for t in theta)

@@ -1,0 +1,128 @@
+"""Orientation conventions of the whole stack, stated once.
+
+* Generalized coordinates theta = (theta_x, theta_y, theta_z) [rad], in that order everywhere
+  (arrays, message fields x/y/z, joint names theta_x..theta_z).
+* R = Rz(theta_z) Ry(theta_y) Rx(theta_x) (seed eq. 2): rotations about the fixed base axes.
+* Angular velocity in the base frame: omega = E(theta) theta_dot.
+* Torque coordinates: a *generalized* torque tau_theta is conjugate to theta_dot (power
+  tau_theta . theta_dot); a *base-frame* torque tau_base [N m about C, base axes] is conjugate to
+  omega. They convert in exactly one place, here: tau_theta = E(theta)^T tau_base.
+  The dynamics, the impedance law and the scenarios use generalized torques; the
+  `external_torque` topic carries a base-frame torque.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+AXES = ('theta_x', 'theta_y', 'theta_z')
+
+
+def rotation_matrix(theta) -> np.ndarray:
+    """R = Rz(theta_z) Ry(theta_y) Rx(theta_x) (seed eq. 2)."""
+    tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
+    cx, sx = math.cos(tx), math.sin(tx)
+    cy, sy = math.cos(ty), math.sin(ty)
+    cz, sz = math.cos(tz), math.sin(tz)
+    return np.array([
+        [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+        [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+        [-sy, cy * sx, cy * cx],
+    ])
+
+
+def angles_from_rotation(r) -> np.ndarray:
+    """Inverse of rotation_matrix for |theta_y| < pi/2: (theta_x, theta_y, theta_z)."""
+    r = np.asarray(r, dtype=float)
+    ty = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    tx = math.atan2(r[2, 1], r[2, 2])
+    tz = math.atan2(r[1, 0], r[0, 0])
+    return np.array([tx, ty, tz])
+
+
+def euler_rate_matrix(theta) -> np.ndarray:
+    """E(theta) with omega (base frame) = E(theta) theta_dot, for R = Rz Ry Rx.
+
+    omega = theta_z_dot z0 + theta_y_dot Rz y0 + theta_x_dot Rz Ry x0.
+    """
+    ty, tz = float(theta[1]), float(theta[2])
+    cy, sy = math.cos(ty), math.sin(ty)
+    cz, sz = math.cos(tz), math.sin(tz)
+    return np.array([
+        [cz * cy, -sz, 0.0],
+        [sz * cy, cz, 0.0],
+        [-sy, 0.0, 1.0],
+    ])
+
+
+def euler_rate_matrix_dot(theta, theta_dot) -> np.ndarray:
+    """dE/dt along (theta, theta_dot)."""
+    ty, tz = float(theta[1]), float(theta[2])
+    dy, dz = float(theta_dot[1]), float(theta_dot[2])
+    cy, sy = math.cos(ty), math.sin(ty)
+    cz, sz = math.cos(tz), math.sin(tz)
+    return np.array([
+        [-sz * cy * dz - cz * sy * dy, -cz * dz, 0.0],
+        [cz * cy * dz - sz * sy * dy, -sz * dz, 0.0],
+        [-cy * dy, 0.0, 0.0],
+    ])
+
+
+def body_rate_matrix(theta) -> np.ndarray:
+    """E_b(theta) = R^T E: body-frame angular velocity omega_b = E_b theta_dot."""
+    tx, ty = float(theta[0]), float(theta[1])
+    cx, sx = math.cos(tx), math.sin(tx)
+    cy, sy = math.cos(ty), math.sin(ty)
+    return np.array([
+        [1.0, 0.0, -sy],
+        [0.0, cx, sx * cy],
+        [0.0, -sx, cx * cy],
+    ])
+
+
+def body_rate_matrix_dot(theta, theta_dot) -> np.ndarray:
+    """dE_b/dt along (theta, theta_dot)."""
+    tx, ty = float(theta[0]), float(theta[1])
+    dx, dy = float(theta_dot[0]), float(theta_dot[1])
+    cx, sx = math.cos(tx), math.sin(tx)
+    cy, sy = math.cos(ty), math.sin(ty)
+    return np.array([
+        [0.0, 0.0, -cy * dy],
+        [0.0, -sx * dx, cx * cy * dx - sx * sy * dy],
+        [0.0, -cx * dx, -sx * cy * dx - cx * sy * dy],
+    ])
+
+
+def generalized_from_base_torque(theta, tau_base) -> np.ndarray:
+    """tau_theta = E(theta)^T tau_base: the one conversion between torque coordinates."""
+    return euler_rate_matrix(theta).T @ np.asarray(tau_base, dtype=float)
+
+
+def base_from_generalized_torque(theta, tau_theta) -> np.ndarray:
+    """tau_base = E(theta)^-T tau_theta (E is invertible for |theta_y| < pi/2)."""
+    return np.linalg.solve(euler_rate_matrix(theta).T, np.asarray(tau_theta, dtype=float))
+
+
+def quaternion_from_angles(theta) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of R(theta) = Rz Ry Rx (ROS field order)."""
+    hx, hy, hz = 0.5 * float(theta[0]), 0.5 * float(theta[1]), 0.5 * float(theta[2])
+    cx, sx = math.cos(hx), math.sin(hx)
+    cy, sy = math.cos(hy), math.sin(hy)
+    cz, sz = math.cos(hz), math.sin(hz)
+    # q = qz * qy * qx
+    w = cz * cy * cx + sz * sy * sx
+    x = cz * cy * sx - sz * sy * cx
+    y = cz * sy * cx + sz * cy * sx
+    z = sz * cy * cx - cz * sy * sx
+    return np.array([x, y, z, w])
+
+
+def rotation_from_quaternion(q) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])

@@ -1,0 +1,1 @@
+"""Simulation, scenario bringup, recording and reporting for the Hydraulic Shoulder."""

@@ -1,0 +1,218 @@
+"""Scenario files: what one simulated experiment runs.
+
+A scenario states the reference, the external torque profile, the target impedance, the
+sensor-noise switch and seed, the control rate and the duration. Files are YAML; the
+installed ones live in share/shoulder_sim/config/scenarios/ and are found by name. Unknown keys
+and bad values are refused with a ScenarioError that names the key.
+
+External torques are generalized torques (conjugate to theta_dot, seed eq. 14 sign), as the
+paper's experiments state them per axis theta_x, theta_y, theta_z.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import yaml
+
+PACKAGE = 'shoulder_sim'
+
+
+class ScenarioError(ValueError):
+    """A scenario file with an unknown key or a bad value; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    time: float                       # [s] from the start of the run
+    position: tuple[float, float, float]  # theta_d [rad]
+
+
+@dataclass(frozen=True)
+class TorquePulse:
+    start: float                      # [s] the torque starts to rise
+    end: float                        # [s] the torque starts to fall
+    torque: tuple[float, float, float]  # generalized torque [N m]
+    rise_time: float = 0.0            # [s] smooth (cosine) rise and fall; 0: a sharp step
+
+    def factor(self, t: float) -> float:
+        """0..1: how much of the pulse acts at time t."""
+        if t < self.start or t >= self.end + self.rise_time:
+            return 0.0
+        if self.rise_time <= 0.0:
+            return 1.0 if t < self.end else 0.0
+        up = min(1.0, (t - self.start) / self.rise_time)
+        down = min(1.0, max(0.0, (t - self.end) / self.rise_time))
+        return 0.5 * (1.0 - math.cos(math.pi * up)) - 0.5 * (1.0 - math.cos(math.pi * down))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration: float                   # [s] simulated
+    control_rate_hz: float            # [Hz]
+    waypoints: tuple[Waypoint, ...]
+    pulses: tuple[TorquePulse, ...]
+    natural_frequency_hz: float       # target omega_n / (2 pi)
+    damping_ratio: float
+    desired_inertia: tuple[float, float, float]  # diagonal of M_D [kg m^2]
+    noise_enabled: bool
+    noise_seed: int
+    source_file: str = ''
+    raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def external_torque(self, t: float) -> tuple[float, float, float]:
+        """Generalized external torque at time t (sum of the active pulses) [N m]."""
+        x = y = z = 0.0
+        for p in self.pulses:
+            f = p.factor(t)
+            if f:
+                x += f * p.torque[0]
+                y += f * p.torque[1]
+                z += f * p.torque[2]
+        return (x, y, z)
+
+
+_TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
+        'impedance', 'sensor_noise'}
+
+
+def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise ScenarioError(f'{key}: expected a finite number, got {v!r}')
+    x = float(v)
+    if positive and x <= 0.0:
+        raise ScenarioError(f'{key}: must be positive, got {v!r}')
+    if nonneg and x < 0.0:
+        raise ScenarioError(f'{key}: must not be negative, got {v!r}')
+    return x
+
+
+def _vec3(key: str, v: Any, **kw) -> tuple[float, float, float]:
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = [v, v, v]
+    if not isinstance(v, (list, tuple)) or len(v) != 3:
+        raise ScenarioError(f'{key}: expected three values (theta_x, theta_y, theta_z), got {v!r}')
+    return tuple(_num(f'{key}[{i}]', x, **kw) for i, x in enumerate(v))  # type: ignore[return-value]
+
+
+def _mapping(key: str, v: Any, allowed: set[str], required: set[str]) -> Mapping[str, Any]:
+    if not isinstance(v, Mapping):
+        raise ScenarioError(f'{key}: expected a mapping, got {v!r}')
+    for k in v:
+        if k not in allowed:
+            raise ScenarioError(f'{key}.{k}: unknown key (allowed: {", ".join(sorted(allowed))})'
+                                if key else f'{k}: unknown key (allowed: {", ".join(sorted(allowed))})')
+    for k in required:
+        if k not in v:
+            raise ScenarioError(f'{key + "." if key else ""}{k}: missing')
+    return v
+
+
+def scenario_from_dict(tree: Any, source_file: str = '<dict>',
+                       angle_limits: tuple[float, float] | None = None) -> Scenario:
+    """Validate a parsed scenario; angle_limits [rad] (if given) bound every waypoint."""
+    top = _mapping('', tree, _TOP, {'name', 'duration', 'reference', 'impedance'})
+    name = top['name']
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f'name: expected a non-empty string, got {name!r}')
+    duration = _num('duration', top['duration'], positive=True)
+    rate = _num('control_rate_hz', top.get('control_rate_hz', 1000.0), positive=True)
+    if not 10.0 <= rate <= 10000.0:
+        raise ScenarioError(f'control_rate_hz: must be within [10, 10000] Hz, got {rate!r}')
+
+    ref = _mapping('reference', top['reference'], {'waypoints'}, {'waypoints'})
+    wps_raw = ref['waypoints']
+    if not isinstance(wps_raw, list) or not wps_raw:
+        raise ScenarioError('reference.waypoints: expected a non-empty list')
+    wps = []
+    for i, w in enumerate(wps_raw):
+        key = f'reference.waypoints[{i}]'
+        w = _mapping(key, w, {'time', 'position'}, {'time', 'position'})
+        t = _num(f'{key}.time', w['time'], nonneg=True)
+        pos = _vec3(f'{key}.position', w['position'])
+        if angle_limits is not None:
+            lo, hi = angle_limits
+            for ax, x in zip(('theta_x', 'theta_y', 'theta_z'), pos):
+                if not lo <= x <= hi:
+                    raise ScenarioError(f'{key}.position: {ax} = {x} rad is outside the workspace '
+                                        f'[{lo:.4f}, {hi:.4f}] rad')
+        if wps and t <= wps[-1].time:
+            raise ScenarioError(f'{key}.time: waypoint times must increase, got {t} after '
+                                f'{wps[-1].time}')
+        wps.append(Waypoint(t, pos))
+
+    pulses = []
+    ext = top.get('external_torque', {'pulses': []})
+    ext = _mapping('external_torque', ext, {'pulses'}, set())
+    for i, p in enumerate(ext.get('pulses') or []):
+        key = f'external_torque.pulses[{i}]'
+        p = _mapping(key, p, {'start', 'end', 'torque', 'rise_time'}, {'start', 'end', 'torque'})
+        start = _num(f'{key}.start', p['start'], nonneg=True)
+        end = _num(f'{key}.end', p['end'], positive=True)
+        if end <= start:
+            raise ScenarioError(f'{key}.end: must be after start ({end} <= {start})')
+        rise = _num(f'{key}.rise_time', p.get('rise_time', 0.0), nonneg=True)
+        if rise > end - start:
+            raise ScenarioError(f'{key}.rise_time: {rise} s is longer than the pulse ({end - start} s)')
+        pulses.append(TorquePulse(start, end, _vec3(f'{key}.torque', p['torque']), rise))
+
+    imp = _mapping('impedance', top['impedance'],
+                   {'natural_frequency_hz', 'damping_ratio', 'desired_inertia'},
+                   {'natural_frequency_hz', 'damping_ratio'})
+    fn = _num('impedance.natural_frequency_hz', imp['natural_frequency_hz'], positive=True)
+    if fn >= rate / 10.0:
+        raise ScenarioError(f'impedance.natural_frequency_hz: {fn} Hz is too close to the control '
+                            f'rate {rate} Hz (keep it below a tenth)')
+    zeta = _num('impedance.damping_ratio', imp['damping_ratio'], positive=True)
+    m_d = _vec3('impedance.desired_inertia', imp.get('desired_inertia', 1.0), positive=True)
+
+    noise = _mapping('sensor_noise', top.get('sensor_noise', {}), {'enabled', 'seed'}, set())
+    enabled = noise.get('enabled', False)
+    if not isinstance(enabled, bool):
+        raise ScenarioError(f'sensor_noise.enabled: expected true or false, got {enabled!r}')
+    seed = noise.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f'sensor_noise.seed: expected a non-negative integer, got {seed!r}')
+    desc = top.get('description', '')
+    if not isinstance(desc, str):
+        raise ScenarioError('description: expected a string')
+    return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
+                    waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
+                    damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
+                    noise_seed=seed, source_file=source_file, raw=dict(top))
+
+
+def scenario_directory() -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory(PACKAGE), 'config', 'scenarios')
+
+
+def list_scenarios() -> list[str]:
+    return sorted(f[:-5] for f in os.listdir(scenario_directory()) if f.endswith('.yaml'))
+
+
+def resolve_scenario_path(name_or_path: str) -> str:
+    """A path to an existing file, or the name of an installed scenario."""
+    if os.sep in name_or_path or name_or_path.endswith(('.yaml', '.yml')):
+        if not os.path.isfile(name_or_path):
+            raise ScenarioError(f'scenario file {name_or_path!r} does not exist')
+        return name_or_path
+    path = os.path.join(scenario_directory(), name_or_path + '.yaml')
+    if not os.path.isfile(path):
+        raise ScenarioError(f'no installed scenario named {name_or_path!r} '
+                            f'(installed: {", ".join(list_scenarios())})')
+    return path
+
+
+def load_scenario(name_or_path: str, angle_limits: tuple[float, float] | None = None) -> Scenario:
+    path = resolve_scenario_path(name_or_path)
+    try:
+        with open(path, encoding='utf-8') as f:
+            tree = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+    return scenario_from_dict(tree, source_file=path, angle_limits=angle_limits)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Mapping
 
 import numpy as np
@@ -114,7 +115,7 @@ def default_parameters_file() -> str:
     from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
     try:
         share = get_package_share_directory(PACKAGE)
-    except PackageNotFoundError as exc:
+    except (PackageNotFoundError, OSError, ValueError) as exc:
         raise ParameterError(
             f'package {PACKAGE!r} is not in the ament index; source install/setup.bash '
             'or pass the path of a parameters YAML file explicitly') from exc
@@ -203,7 +204,7 @@ def parameters_from_dict(tree: Mapping[str, Any], source_file: str = '<dict>') -
     lo, hi = values['angle_limits']
     if lo >= 0.0 or hi <= 0.0 or max(-lo, hi) >= math.pi / 2:
         raise ParameterError('workspace.angle_limits: must contain 0 and stay within +-90 deg')
-    return ShoulderParameters(source_file=source_file, sources=sources, **values)
+    return ShoulderParameters(source_file=source_file, sources=MappingProxyType(sources), **values)
 
 
 def load_parameters(path: str | os.PathLike[str] | None = None) -> ShoulderParameters:

@@ -60,3 +60,30 @@ class ForceDistribution:
             alpha = cand[int(np.argmin(peak))]
             return Distribution(np.clip(f0 + alpha * n, self.f_min, self.f_max), False, True)
         return Distribution(np.clip(f0, self.f_min, self.f_max), True, False)
+
+
+class ForceLagCompensation:
+    """Pre-compensation of the actuators' first-order force loop (beyond the seed paper).
+
+    The force loop F_dot = (U - F) / T_f, with the command U held over a sample period dt,
+    gives F_k+1 = a F_k + (1 - a) U_k, a = exp(-dt / T_f). Commanding
+    U_k = (F_desired - a F_measured) / (1 - a) makes the force reach F_desired by the next
+    sample (using the Hall-effect force sensors). Without it the 50 Hz force loop delays the
+    cancellation of the measured external torque in eq. 19 and the realised impedance drifts
+    from the target on the low-inertia axis.
+    """
+
+    def __init__(self, time_constant: float, force_limits):
+        if not time_constant > 0.0:
+            raise ValueError(f'time_constant must be positive, got {time_constant}')
+        self.time_constant = float(time_constant)
+        self.f_min, self.f_max = (float(x) for x in force_limits)
+
+    def command(self, f_desired, f_measured, dt: float):
+        """(command, clipped): the compensated command, clipped at the force limits."""
+        if not dt > 0.0:
+            return np.clip(np.asarray(f_desired, float), self.f_min, self.f_max), False
+        a = float(np.exp(-dt / self.time_constant))
+        u = (np.asarray(f_desired, float) - a * np.asarray(f_measured, float)) / (1.0 - a)
+        c = np.clip(u, self.f_min, self.f_max)
+        return c, bool(np.any(c != u))

@@ -54,8 +54,6 @@ def _time_per_call(fn: Callable[[int], object], calls: int, repeat: int) -> tupl
 def _load(path: str | None):
     try:
         return load_parameters(path) if path is not None else load_parameters()
-    except ParameterError:
-        raise
     except (OSError, ImportError) as exc:   # no ament index / ament_index_python available
         raise ParameterError(
             f'cannot locate the installed parameters file ({exc}); source install/setup.bash '

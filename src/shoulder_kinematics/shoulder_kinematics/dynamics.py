@@ -150,7 +150,8 @@ def solve_spd3(m, b) -> np.ndarray:
     c12 = a13 * a23 - a12 * a33
     c13 = a12 * a23 - a13 * a22
     det = a11 * c11 + a12 * c12 + a13 * c13
-    if not det > 0.0:
+    # Sylvester's criterion: all leading principal minors positive
+    if not (a11 > 0.0 and a11 * a22 - a12 * a12 > 0.0 and det > 0.0):
         raise np.linalg.LinAlgError(f'matrix is not positive definite (det = {det})')
     c22 = a11 * a33 - a13 * a13
     c23 = a12 * a13 - a11 * a23

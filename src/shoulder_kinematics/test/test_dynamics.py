@@ -374,8 +374,6 @@ def test_solve_spd3_raises_on_non_positive_definite(m):
         solve_spd3(m, np.ones(3))
 
 
-@pytest.mark.xfail(strict=True, reason='library bug: solve_spd3 only checks det > 0, so an '
-                   'indefinite matrix with two negative eigenvalues is accepted')
 @pytest.mark.parametrize('m', [np.diag([-1.0, -2.0, 3.0]),
                                np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, -1.0]])])
 def test_solve_spd3_raises_on_indefinite_with_positive_determinant(m):

@@ -83,7 +83,7 @@ def ordered_values(names, values, expected, what: str):
 def diagnostic_status(name: str, level: int, message: str, values: dict, hardware_id: str = ''):
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
     st = DiagnosticStatus()
-    st.level = bytes([level])
+    st.level = level if isinstance(level, bytes) else bytes([level])
     st.name = name
     st.message = message
     st.hardware_id = hardware_id

@@ -1,0 +1,388 @@
+"""bringup: start the node graph as separate OS processes, run a scenario, stop everything.
+
+The ROS launch package is not available, so this is plain Python: each node is started from
+its installed executable (the path `ros2 run` resolves: ament prefix + lib/<pkg>/<exe>) in its
+own process group, with one generated parameters file and a log file per node. bringup waits
+until every expected publisher and subscriber is matched, sends the scenario's reference,
+starts simulation time (plant service sim/start), prints progress, and when the plant reports
+the end of the scenario stops every child (SIGINT, then SIGTERM, then SIGKILL after timeouts).
+If a child dies, it stops the rest and exits non-zero naming it. Then it writes the report.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+import yaml
+
+from shoulder_sim.scenario import ScenarioError, load_scenario
+
+NAMESPACE = '/shoulder'
+STOP_TIMEOUTS = (5.0, 3.0)     # wall s after SIGINT, then after SIGTERM, before SIGKILL
+
+
+class BringupError(RuntimeError):
+    pass
+
+
+def executable(package: str, name: str) -> str:
+    """The path `ros2 run package name` resolves to."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError as exc:
+        raise BringupError(f'package {package!r} is not installed (source install/setup.bash)') from exc
+    path = os.path.join(prefix, 'lib', package, name)
+    if not os.access(path, os.X_OK):
+        raise BringupError(f'{path} is missing or not executable')
+    return path
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log_path: str
+    proc: subprocess.Popen | None = None
+    log: object = field(default=None, repr=False)
+
+    def start(self, env):
+        self.log = open(self.log_path, 'w', buffering=1)
+        self.proc = subprocess.Popen(self.argv, stdout=self.log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def signal(self, sig):
+        if self.alive():
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+
+def stop_all(children: list[Child], log=print) -> None:
+    """SIGINT every child, then SIGTERM, then SIGKILL: no process is left behind."""
+    for sig, timeout in ((signal.SIGINT, STOP_TIMEOUTS[0]), (signal.SIGTERM, STOP_TIMEOUTS[1]),
+                         (signal.SIGKILL, 5.0)):
+        live = [c for c in children if c.alive()]
+        if not live:
+            break
+        for c in live:
+            c.signal(sig)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(c.alive() for c in live):
+            time.sleep(0.05)
+        still = [c.name for c in live if c.alive()]
+        if still and sig != signal.SIGKILL:
+            log(f'bringup: {", ".join(still)} still running {timeout:g} s after '
+                f'{signal.Signals(sig).name}; escalating')
+    for c in children:
+        if c.proc is not None:
+            try:
+                os.killpg(c.proc.pid, signal.SIGKILL)   # stragglers in the child's group
+            except (ProcessLookupError, PermissionError):
+                pass
+            c.proc.wait()
+        if c.log is not None:
+            c.log.close()
+
+
+def node_parameters(scenario, args, use_sim_time: bool) -> dict:
+    """The one parameters file every node reads (`--ros-args --params-file`)."""
+    pulses = scenario.pulses
+    plant = {
+        'mode': args.mode, 'rate_hz': float(args.rate), 'duration': float(args.duration),
+        'sensor_noise': bool(scenario.noise_enabled), 'noise_seed': int(scenario.noise_seed),
+        'autostart': False,
+        'torque_pulse_start': [p.start for p in pulses] or [0.0],
+        'torque_pulse_end': [p.end for p in pulses] or [0.0],
+        'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
+        'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
+    }
+    controller = {
+        'natural_frequency_hz': float(scenario.natural_frequency_hz),
+        'damping_ratio': float(scenario.damping_ratio),
+        'desired_inertia': [float(x) for x in scenario.desired_inertia],
+    }
+    common = {'use_sim_time': use_sim_time}
+    params = {
+        f'{NAMESPACE}/plant': {'ros__parameters': plant},
+        f'{NAMESPACE}/fk_estimator': {'ros__parameters': dict(common)},
+        f'{NAMESPACE}/impedance_controller': {'ros__parameters': {**common, **controller}},
+        f'{NAMESPACE}/recorder': {'ros__parameters': {**common,
+                                                      'output_path': os.path.abspath(
+                                                          os.path.join(args.output_dir,
+                                                                       'recording.mcap'))}},
+    }
+    return params
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
+    ap.add_argument('--scenario', default='contact_release',
+                    help='installed scenario name or a scenario YAML file (default: %(default)s)')
+    ap.add_argument('--duration', type=float, default=None,
+                    help='simulated seconds (default: the scenario\'s duration)')
+    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    ap.add_argument('--rate', type=float, default=None,
+                    help='control rate [Hz] (default: the scenario\'s control_rate_hz)')
+    ap.add_argument('--output-dir', default=None,
+                    help='where the recording, logs, figures and summary go (default: out/<scenario>)')
+    ap.add_argument('--no-plant', action='store_true',
+                    help='hardware mode: start only the estimator and controller (and recorder) '
+                         'and wait for a driver on the plant\'s side of the contract')
+    ap.add_argument('--domain-id', type=int, default=None,
+                    help='run in this isolated DDS domain (ROS_DOMAIN_ID, localhost discovery)')
+    ap.add_argument('--params-file', default=None,
+                    help='extra ROS parameters YAML passed to every node after the generated one')
+    ap.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    ap.add_argument('--no-report', action='store_true', help='do not write figures and summary')
+    ap.add_argument('--connect-timeout', type=float, default=30.0,
+                    help='wall seconds to wait for the graph to connect (default: %(default)s)')
+    ap.add_argument('--wall-timeout', type=float, default=0.0,
+                    help='give up after this many wall seconds (0: no limit)')
+    a = ap.parse_args(argv)
+    if a.domain_id is not None and not 0 <= a.domain_id <= 232:
+        ap.error('--domain-id must be within 0..232')
+    if a.rate is not None and not 10.0 <= a.rate <= 10000.0:
+        ap.error('--rate must be within 10..10000 Hz')
+    if a.duration is not None and not a.duration > 0.0:
+        ap.error('--duration must be positive')
+    return a
+
+
+class Monitor:
+    """bringup's own rclpy node: graph checks, the reference, start, progress."""
+
+    def __init__(self, use_sim_time: bool):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+        from std_srvs.srv import Trigger
+        from trajectory_msgs.msg import JointTrajectory
+
+        from shoulder_kinematics import ros_interface as ri
+        self.rclpy = rclpy
+        self.ri = ri
+        rclpy.init(args=['--ros-args', '-r', f'__ns:={NAMESPACE}'],
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = Node('bringup')
+        self.pub_ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.REFERENCE_QOS)
+        self.start_client = self.node.create_client(Trigger, ri.START_SERVICE)
+        self.diag: dict[str, dict] = {}
+        self.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self.on_diag,
+                                      ri.DIAGNOSTICS_QOS)
+
+    def on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name] = {kv.key: kv.value for kv in st.values} | {'_message': st.message}
+
+    def spin_for(self, seconds: float):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+
+    def missing_connections(self, expect: dict[str, tuple[int, int]]) -> list[str]:
+        out = []
+        for topic, (pubs, subs) in expect.items():
+            name = self.node.resolve_topic_name(topic)
+            np_, ns_ = self.node.count_publishers(name), self.node.count_subscribers(name)
+            if np_ < pubs:
+                out.append(f'{name}: {np_}/{pubs} publishers')
+            if ns_ < subs:
+                out.append(f'{name}: {ns_}/{subs} subscribers')
+        return out
+
+    def send_reference(self, scenario):
+        from builtin_interfaces.msg import Duration
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+        msg = JointTrajectory()
+        msg.joint_names = list(self.ri.JOINT_NAMES)
+        for w in scenario.waypoints:
+            p = JointTrajectoryPoint()
+            p.positions = [float(x) for x in w.position]
+            ns = int(round(w.time * 1e9))
+            p.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            msg.points.append(p)
+        self.pub_ref.publish(msg)
+
+    def start_simulation(self, timeout: float) -> str:
+        from std_srvs.srv import Trigger
+        if not self.start_client.wait_for_service(timeout_sec=timeout):
+            raise BringupError('plant service sim/start did not appear')
+        fut = self.start_client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        if not fut.done():
+            raise BringupError('plant did not answer sim/start')
+        res = fut.result()
+        if not res.success:
+            raise BringupError(f'plant refused to start: {res.message}')
+        return res.message
+
+    def close(self):
+        self.node.destroy_node()
+        if self.rclpy.ok():
+            self.rclpy.shutdown()
+
+
+def run(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        from shoulder_description import load_parameters
+        limits = load_parameters().angle_limits
+        scenario = load_scenario(args.scenario, angle_limits=limits)
+    except (ScenarioError, ValueError) as exc:
+        print(f'bringup: {exc}', file=sys.stderr)
+        return 2
+    args.duration = args.duration if args.duration is not None else scenario.duration
+    args.rate = args.rate if args.rate is not None else scenario.control_rate_hz
+    args.output_dir = args.output_dir or os.path.join('out', scenario.name)
+    out = os.path.abspath(args.output_dir)
+    os.makedirs(os.path.join(out, 'logs'), exist_ok=True)
+    shutil.copyfile(scenario.source_file, os.path.join(out, 'scenario.yaml'))
+    use_sim_time = not args.no_plant
+    params_path = os.path.join(out, 'params.yaml')
+    with open(params_path, 'w') as f:
+        yaml.safe_dump(node_parameters(scenario, args, use_sim_time), f, sort_keys=False)
+
+    env = dict(os.environ)
+    if args.domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(args.domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    env.setdefault('PYTHONUNBUFFERED', '1')
+
+    ros_args = ['--ros-args', '-r', f'__ns:={NAMESPACE}', '--params-file', params_path]
+    if args.params_file:
+        ros_args += ['--params-file', os.path.abspath(args.params_file)]
+    nodes = [('fk_estimator', 'shoulder_kinematics', 'fk_estimator'),
+             ('impedance_controller', 'shoulder_impedance', 'impedance_controller')]
+    if not args.no_plant:
+        nodes.insert(0, ('plant', 'shoulder_sim', 'plant'))
+    if not args.no_record:
+        nodes.append(('recorder', 'shoulder_sim', 'recorder'))
+    try:
+        children = [Child(n, [executable(pkg, exe)] + ros_args, os.path.join(out, 'logs', f'{n}.log'))
+                    for n, pkg, exe in nodes]
+    except BringupError as exc:
+        print(f'bringup: {exc}', file=sys.stderr)
+        return 2
+
+    stop_requested = []
+
+    def on_signal(signum, _frame):
+        stop_requested.append(signum)
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    monitor = None
+    code = 0
+    t_wall0 = time.monotonic()
+    try:
+        print(f'bringup: scenario {scenario.name} ({scenario.source_file}), {args.mode}, '
+              f'{args.rate:g} Hz, {args.duration:g} s simulated, ROS_DOMAIN_ID='
+              f'{env.get("ROS_DOMAIN_ID", "0")}, output {out}', flush=True)
+        for c in children:
+            c.start(env)
+            print(f'bringup: started {c.name} (pid {c.proc.pid}), log {c.log_path}', flush=True)
+        monitor = Monitor(use_sim_time=False)
+        ri = monitor.ri
+        n_state_subs = 2 + (0 if args.no_record else 1)
+        expect = {ri.ACTUATOR_STATES: (1, n_state_subs), ri.PLATFORM_STATE: (1, 1),
+                  ri.ACTUATOR_COMMANDS: (1, 1), ri.EXTERNAL_TORQUE: (1, 1), ri.REFERENCE: (1, 1)}
+        if args.no_plant:
+            print('bringup: hardware mode: waiting for a driver publishing '
+                  f'{NAMESPACE}/{ri.ACTUATOR_STATES} and {NAMESPACE}/{ri.EXTERNAL_TORQUE}', flush=True)
+        deadline = time.monotonic() + args.connect_timeout
+        missing = ['(not checked yet)']
+        while missing:
+            died = [c for c in children if not c.alive()]
+            if died:
+                raise BringupError(f'{died[0].name} exited with code {died[0].proc.returncode} '
+                                   f'while the graph was connecting; see {died[0].log_path}')
+            if stop_requested:
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline and not args.no_plant:
+                raise BringupError('graph did not connect within '
+                                   f'{args.connect_timeout:g} s: ' + '; '.join(missing))
+            monitor.spin_for(0.1)
+            missing = monitor.missing_connections(expect)
+        print('bringup: graph connected', flush=True)
+        monitor.send_reference(scenario)
+        # wait until the controller says it has the reference
+        ctl = f'{NAMESPACE}/impedance_controller'
+        deadline = time.monotonic() + 10.0
+        while 'reference' not in monitor.diag.get(ctl, {}).get('_message', ''):
+            if time.monotonic() > deadline:
+                raise BringupError('the controller did not acknowledge the reference')
+            monitor.spin_for(0.05)
+        print(f'bringup: controller: {monitor.diag[ctl]["_message"]}', flush=True)
+        if not args.no_plant:
+            print(f'bringup: {monitor.start_simulation(10.0)}', flush=True)
+        plant_key = f'{NAMESPACE}/plant'
+        last_print = 0.0
+        while True:
+            if stop_requested:
+                print(f'bringup: {signal.Signals(stop_requested[0]).name} received, stopping',
+                      flush=True)
+                code = 128 + stop_requested[0]
+                break
+            died = [c for c in children if not c.alive()]
+            if died:
+                raise BringupError(f'{died[0].name} died (exit code {died[0].proc.returncode}); '
+                                   f'see {died[0].log_path}')
+            monitor.spin_for(0.1)
+            d = monitor.diag.get(plant_key, {})
+            now = time.monotonic()
+            if d and now - last_print > 2.0:
+                last_print = now
+                print(f'bringup: sim t = {float(d["sim_time"]):7.3f} s / {args.duration:g} s, '
+                      f'real-time factor {d["real_time_factor"]}, loop {d["loop_rate_hz"]} Hz, '
+                      f'late {d["late"]}, rejected {d["rejected"]}', flush=True)
+            if d.get('finished') == 'True':
+                print(f'bringup: simulation finished: {d["steps"]} steps in {d["wall_time"]} s '
+                      f'wall, loop {d["loop_rate_hz"]} Hz, real-time factor '
+                      f'{d["real_time_factor"]}, late {d["late"]}, latency median '
+                      f'{d["latency_median_ms"]} ms', flush=True)
+                with open(os.path.join(out, 'run.json'), 'w') as f:
+                    json.dump({'scenario': scenario.name, 'mode': args.mode, 'rate_hz': args.rate,
+                               'plant': d}, f, indent=2)
+                break
+            if args.wall_timeout and now - t_wall0 > args.wall_timeout:
+                raise BringupError(f'wall timeout of {args.wall_timeout:g} s reached')
+    except BringupError as exc:
+        print(f'bringup: ERROR: {exc}', file=sys.stderr, flush=True)
+        code = 1
+    except KeyboardInterrupt:
+        code = 130
+    finally:
+        if monitor is not None:
+            monitor.close()
+        stop_all(children)
+        for s, h in old.items():
+            signal.signal(s, h)
+        print('bringup: all nodes stopped', flush=True)
+
+    if code == 0 and not args.no_report and not args.no_record:
+        from shoulder_sim import report
+        rc = report.main([out])
+        code = 0 if rc == 0 else 3
+    return code
+
+
+def main(argv=None):
+    sys.exit(run(argv if argv is not None else sys.argv[1:]))
+
+
+if __name__ == '__main__':
+    main()

@@ -11,10 +11,12 @@ the limits, the forces are clipped and the result is flagged as saturated.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from shoulder_kinematics.dynamics import solve_spd3
 from shoulder_kinematics.kinematics import ShoulderKinematics
 
 
@@ -33,7 +35,7 @@ class ForceDistribution:
     def minimum_norm(self, theta, tau) -> np.ndarray:
         """F0 = J (J^T J)^-1 tau with J = dl/dtheta (4x3)."""
         j = self.kinematics.jacobian_theta(theta)
-        return j @ np.linalg.solve(j.T @ j, np.asarray(tau, float))
+        return j @ solve_spd3(j.T @ j, tau)
 
     def null_space(self, theta) -> np.ndarray:
         """Unit vector n with J^T n = 0 (internal forces)."""
@@ -81,9 +83,11 @@ class ForceLagCompensation:
 
     def command(self, f_desired, f_measured, dt: float):
         """(command, clipped): the compensated command, clipped at the force limits."""
+        fd = np.asarray(f_desired, float)
         if not dt > 0.0:
-            return np.clip(np.asarray(f_desired, float), self.f_min, self.f_max), False
-        a = float(np.exp(-dt / self.time_constant))
-        u = (np.asarray(f_desired, float) - a * np.asarray(f_measured, float)) / (1.0 - a)
+            c = np.clip(fd, self.f_min, self.f_max)
+            return c, bool(np.any(c != fd))
+        a = math.exp(-dt / self.time_constant)
+        u = (fd - a * np.asarray(f_measured, float)) / (1.0 - a)
         c = np.clip(u, self.f_min, self.f_max)
         return c, bool(np.any(c != u))

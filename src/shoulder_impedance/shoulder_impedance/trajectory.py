@@ -7,6 +7,7 @@ Before the first waypoint the reference holds the first; after the last it holds
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -42,6 +43,7 @@ class CubicTrajectory:
         if np.any(np.diff(t) <= 0.0):
             raise TrajectoryError(f'waypoint times must increase strictly, got {t.tolist()}')
         self.times, self.positions, self.velocities = t, p, v
+        self._times_list = t.tolist()
         if angle_limits is not None:
             self._check_workspace(angle_limits, check_samples)
 
@@ -63,12 +65,12 @@ class CubicTrajectory:
         return float(self.times[-1])
 
     def sample(self, t: float) -> ReferenceSample:
-        ts = self.times
-        if t <= ts[0] or ts.size == 1:
+        ts = self._times_list
+        if t <= ts[0] or len(ts) == 1:
             return ReferenceSample(self.positions[0].copy(), np.zeros(3), np.zeros(3))
         if t >= ts[-1]:
             return ReferenceSample(self.positions[-1].copy(), np.zeros(3), np.zeros(3))
-        k = int(np.searchsorted(ts, t, side='right')) - 1
+        k = bisect.bisect_right(self._times_list, t) - 1
         t0, t1 = ts[k], ts[k + 1]
         h = t1 - t0
         s = (t - t0) / h

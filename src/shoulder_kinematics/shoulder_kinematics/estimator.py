@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoulder_kinematics.dynamics import solve_spd3
 from shoulder_kinematics.kinematics import ShoulderKinematics
 
 
@@ -55,7 +56,7 @@ class StateEstimator:
                                      f'one ({self._last_t:.9f} s)')
             l_dot = (l - self._last_l) / dt
             j = self.kin.jacobian_theta(fk.theta)
-            raw = np.linalg.solve(j.T @ j, j.T @ l_dot)
+            raw = solve_spd3(j.T @ j, j.T @ l_dot)
             if self.cutoff > 0.0:
                 a = 1.0 - math.exp(-2.0 * math.pi * self.cutoff * dt)
                 self._vel = self._vel + a * (raw - self._vel)

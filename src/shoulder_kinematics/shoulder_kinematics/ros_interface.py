@@ -123,14 +123,40 @@ def run_node(node_factory, argv=None):
     """rclpy boilerplate: init, build the node, spin, shut down cleanly on SIGINT/SIGTERM."""
     import sys
 
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=argv)
+    from rclpy.signals import SignalHandlerOptions
+    # Our own SIGINT/SIGTERM handlers shut the context down: rclpy's handler only wakes the
+    # wait-set executors, and the EventsExecutor returns from spin() on context shutdown.
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+
+    def on_signal(signum, _frame):
+        rclpy.try_shutdown()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     node = None
     code = 0
+    executor = None
     try:
         node = node_factory()
-        rclpy.spin(node)
+        kind = declare(node, 'executor', 'events',
+                       'rclpy executor: events (rclpy.experimental.EventsExecutor, several times '
+                       'less overhead per message) or single_threaded',
+                       additional='one of: events, single_threaded')
+        if kind == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        elif kind == 'single_threaded':
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        else:
+            node.get_logger().fatal(f'executor must be events or single_threaded, got {kind!r}')
+            raise SystemExit(2)
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:
@@ -139,6 +165,8 @@ def run_node(node_factory, argv=None):
         print(f'fatal: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
         code = 1
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

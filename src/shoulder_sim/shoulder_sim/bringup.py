@@ -335,7 +335,8 @@ def run(argv=None) -> int:
             if stop_requested:
                 print(f'bringup: {signal.Signals(stop_requested[0]).name} received, stopping',
                       flush=True)
-                code = 128 + stop_requested[0]
+                # with a driver (--no-plant) a signal is the normal end of the run
+                code = 0 if args.no_plant else 128 + stop_requested[0]
                 break
             died = [c for c in children if not c.alive()]
             if died:

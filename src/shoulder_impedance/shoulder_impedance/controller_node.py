@@ -93,9 +93,9 @@ class ImpedanceControllerNode(Node):
                                 ForceDistribution(self.dynamics.kinematics, self.params.force_limits))
         self.lag = ForceLagCompensation(self.params.force_time_constant, self.params.force_limits)
 
-        self.pub_cmd = self.create_publisher(JointState, ri.ACTUATOR_COMMANDS, ri.LOOP_QOS)
-        self.pub_err = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_ERROR, ri.LOOP_QOS)
-        self.pub_res = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_RESIDUAL, ri.LOOP_QOS)
+        self.pub_cmd = self.create_publisher(JointState, ri.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
+        self.pub_err = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
+        self.pub_res = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_RESIDUAL, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, ri.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
         self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)

@@ -33,8 +33,8 @@ class FkEstimatorNode(Node):
         self.params = ri.load_description(params_file)
         self.kin = ShoulderKinematics(self.params, max_residual=max_res)
         self.estimator = StateEstimator(self.kin, cutoff)
-        self.pub_state = self.create_publisher(JointState, ri.PLATFORM_STATE, ri.LOOP_QOS)
-        self.pub_pose = self.create_publisher(PoseStamped, ri.PLATFORM_POSE, ri.LOOP_QOS)
+        self.pub_state = self.create_publisher(JointState, ri.PLATFORM_STATE, ri.PUBLISH_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, ri.PLATFORM_POSE, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_sample, ri.LOOP_QOS)
         self.samples = 0

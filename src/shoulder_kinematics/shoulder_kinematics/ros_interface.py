@@ -33,6 +33,10 @@ START_SERVICE = 'sim/start'              # std_srvs/Trigger, plant (lockstep sta
 # lockstep loop must not lose the one message it waits for).
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=10, durability=DurabilityPolicy.VOLATILE)
+# Publishers keep more history: a reliable writer drops unacknowledged samples once its
+# history is full, so a recorder that falls behind for a moment would lose them.
+PUBLISH_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         depth=1000, durability=DurabilityPolicy.VOLATILE)
 # The reference is latched: a controller that starts later still gets the last one.
 REFERENCE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)

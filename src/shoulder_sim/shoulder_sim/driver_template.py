@@ -40,8 +40,8 @@ class DriverTemplate(Node):
         self.params = ri.load_description(params_file)
         self.kin = ShoulderKinematics(self.params)
         self.f_min, self.f_max = self.params.force_limits
-        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.LOOP_QOS)
-        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.LOOP_QOS)
+        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.PUBLISH_QOS)
+        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, ri.ACTUATOR_COMMANDS, self.on_command, ri.LOOP_QOS)
         self.commands = 0

@@ -89,10 +89,10 @@ class PlantNode(Node):
         self.wall_start = None
         self.tau_gen = np.zeros(3)
 
-        self.pub_clock = self.create_publisher(Clock, ri.CLOCK, 10)
-        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.LOOP_QOS)
-        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.LOOP_QOS)
-        self.pub_true = self.create_publisher(JointState, ri.TRUE_STATE, ri.LOOP_QOS)
+        self.pub_clock = self.create_publisher(Clock, ri.CLOCK, ri.PUBLISH_QOS)
+        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.PUBLISH_QOS)
+        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
+        self.pub_true = self.create_publisher(JointState, ri.TRUE_STATE, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         self.sub_cmd = self.create_subscription(JointState, ri.ACTUATOR_COMMANDS, self.on_command,
                                                 ri.LOOP_QOS)

@@ -1,0 +1,264 @@
+"""The full node graph through bringup, and the hardware swap (--no-plant).
+
+Each test runs in its own DDS domain with localhost discovery and kills every process it
+started, also when it fails.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from shoulder_description import load_parameters
+from shoulder_impedance.gains import design_gains, hz_to_rad_s
+from shoulder_kinematics.rotation import generalized_from_base_torque
+from shoulder_sim.recording import read_recording, topic_arrays
+
+pytestmark = pytest.mark.integration
+
+_counter = [0]
+
+
+def domain_id() -> int:
+    _counter[0] += 1
+    return 100 + (os.getpid() * 7 + _counter[0] * 13) % 90
+
+
+def exe(pkg: str, name: str) -> str:
+    from ament_index_python.packages import get_package_prefix
+    return os.path.join(get_package_prefix(pkg), 'lib', pkg, name)
+
+
+def ros_env(dom: int) -> dict:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(dom)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class Procs:
+    """Processes started by a test; all are killed (process group) at teardown."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = tmp
+        self.items: list[tuple[str, subprocess.Popen, Path]] = []
+
+    def start(self, name, argv, env):
+        log = self.tmp / f'{name}.log'
+        p = subprocess.Popen(argv, stdout=open(log, 'w'), stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        self.items.append((name, p, log))
+        return p
+
+    def log(self, name) -> str:
+        for n, _, log in self.items:
+            if n == name:
+                return log.read_text()
+        return ''
+
+    def kill_all(self):
+        for sig, wait in ((signal.SIGINT, 8.0), (signal.SIGKILL, 5.0)):
+            for _, p, _ in self.items:
+                if p.poll() is None:
+                    try:
+                        os.killpg(p.pid, sig)
+                    except ProcessLookupError:
+                        pass
+            end = time.monotonic() + wait
+            while time.monotonic() < end and any(p.poll() is None for _, p, _ in self.items):
+                time.sleep(0.05)
+        for _, p, _ in self.items:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            p.wait()
+
+
+@pytest.fixture
+def procs(tmp_path):
+    ps = Procs(tmp_path)
+    yield ps
+    ps.kill_all()
+    for n, _, log in ps.items:     # shown by pytest only when the test failed
+        print(f'--- {n} ---\n{log.read_text()[-3000:]}')
+
+
+def write_scenario(path: Path, *, duration, waypoints, pulses, noise=False):
+    tree = {
+        'name': path.stem, 'description': 'test scenario', 'duration': duration,
+        'control_rate_hz': 1000.0,
+        'reference': {'waypoints': [{'time': t, 'position': list(p)} for t, p in waypoints]},
+        'external_torque': {'pulses': [{'start': a, 'end': b, 'torque': list(tau)}
+                                       for a, b, tau in pulses]},
+        'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
+                      'desired_inertia': [0.5, 0.5, 0.1]},
+        'sensor_noise': {'enabled': noise, 'seed': 3},
+    }
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path
+
+
+def run_bringup(procs, tmp_path, scenario: Path, *extra, timeout=240.0):
+    out = tmp_path / 'out'
+    dom = domain_id()
+    p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', str(scenario),
+                                '--output-dir', str(out), '--domain-id', str(dom),
+                                '--no-report', *extra], ros_env(dom))
+    try:
+        p.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'bringup did not finish within {timeout} s:\n{procs.log("bringup")[-3000:]}')
+    assert p.returncode == 0, procs.log('bringup')[-4000:]
+    return out
+
+
+def test_free_motion_and_constant_torque_through_bringup(procs, tmp_path):
+    """Cubic reference, then a constant external torque: steady error K_D^-1 tau_e within 2 %."""
+    target_pose = (0.2, -0.15, 0.1)
+    tau = (6.0, 3.0, 1.5)
+    sc = write_scenario(tmp_path / 'graph_check.yaml', duration=3.5,
+                        waypoints=[(0.0, (0, 0, 0)), (1.0, target_pose)],
+                        pulses=[(1.5, 10.0, tau)])
+    out = run_bringup(procs, tmp_path, sc)
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    t = a['true_state']['t']
+    theta = a['true_state']['position']
+    assert t[0] == 0.0 and abs(t[-1] - 3.5) < 1e-9
+    assert np.allclose(np.diff(t), 1e-3, atol=1e-12)          # lockstep: every period once
+
+    # free motion: the model-based law cancels the dynamics, the target impedance predicts
+    # e -> 0 for tau_e = 0: the tracking error stays tiny during and after the cubic move
+    e_free = a['impedance_error']['vector'][a['impedance_error']['t'] < 1.5]
+    assert np.abs(e_free).max() < 2e-4
+    settled = (t > 1.2) & (t < 1.5)
+    assert np.allclose(theta[settled], target_pose, atol=1e-4)
+
+    # contact: the steady error of eq. 21 under constant tau_e is K_D^-1 tau_e (generalized)
+    gains = design_gains(hz_to_rad_s(4.0), 0.5, [0.5, 0.5, 0.1])
+    steady = (t > 3.0)
+    e_true = np.array(target_pose)[None, :] - theta[steady]
+    tb = a['external_torque']['torque_base']
+    tt = a['external_torque']['t']
+    tb_steady = tb[(tt > 3.0)]
+    tau_gen = np.mean([generalized_from_base_torque(th, x)
+                       for th, x in zip(theta[steady], tb_steady)], axis=0)
+    assert np.allclose(tau_gen, tau, rtol=1e-9)
+    predicted = gains.steady_error(tau_gen)
+    measured = e_true.mean(axis=0)
+    assert np.all(np.abs(measured - predicted) <= 0.02 * np.abs(predicted)), (measured, predicted)
+
+
+def test_hardware_swap_no_plant(procs, tmp_path):
+    """Estimator + controller via bringup --no-plant against a plant started separately."""
+    dom = domain_id()
+    env = ros_env(dom)
+    sc = write_scenario(tmp_path / 'swap.yaml', duration=100.0,
+                        waypoints=[(0.0, (0, 0, 0)), (1.0, (0.1, 0.05, -0.1))], pulses=[])
+    out = tmp_path / 'hw'
+    bringup = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--no-plant', '--scenario',
+                                      str(sc), '--output-dir', str(out), '--domain-id', str(dom),
+                                      '--no-record'], env)
+    # the "driver": the simulated plant with different parameters, started on its own, realtime
+    procs.start('plant', [exe('shoulder_sim', 'plant'), '--ros-args', '-r', '__ns:=/shoulder',
+                          '-p', 'mode:=realtime', '-p', 'rate_hz:=500.0', '-p', 'sensor_noise:=true',
+                          '-p', 'noise_seed:=5', '-p', 'initial_theta:=[0.05, 0.0, 0.0]'], env)
+    import rclpy
+    from sensor_msgs.msg import JointState
+    os.environ.update({'ROS_DOMAIN_ID': str(dom), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('swap_probe', context=ctx)
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        last = {}
+        node.create_subscription(JointState, '/shoulder/sim/true_state',
+                                 lambda m: last.__setitem__('true', m), 10)
+        node.create_subscription(JointState, '/shoulder/actuator_commands',
+                                 lambda m: last.__setitem__('cmd', m), 10)
+        deadline = time.monotonic() + 60.0
+        target = np.array([0.1, 0.05, -0.1])
+        ok = False
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            assert bringup.poll() is None, procs.log('bringup')[-3000:]
+            if 'true' in last and 'cmd' in last:
+                th = np.array(last['true'].position)
+                if np.allclose(th, target, atol=3e-3):
+                    ok = True
+                    break
+        assert ok, (f'platform did not reach {target}: last {last.get("true")}\n'
+                    + procs.log('bringup')[-2000:])
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    bringup.send_signal(signal.SIGINT)
+    bringup.wait(timeout=30)
+    assert bringup.returncode == 0, procs.log('bringup')[-3000:]
+
+
+def test_bringup_names_a_dead_child(procs, tmp_path):
+    """If a node dies, bringup stops the rest and exits non-zero naming it."""
+    bad = tmp_path / 'bad_params.yaml'
+    bad.write_text(yaml.safe_dump({'/shoulder/impedance_controller': {'ros__parameters': {
+        'params_file': str(tmp_path / 'does_not_exist.yaml')}}}))
+    dom = domain_id()
+    p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', 'free_motion',
+                                '--duration', '1', '--output-dir', str(tmp_path / 'o'),
+                                '--domain-id', str(dom), '--params-file', str(bad)], ros_env(dom))
+    p.wait(timeout=90)
+    log = procs.log('bringup')
+    assert p.returncode == 1, log
+    assert 'impedance_controller' in log and 'exited' in log, log
+    # and nothing it started is left running
+    out = subprocess.run(['pgrep', '-f', f'{tmp_path}/o/params.yaml'], capture_output=True, text=True)
+    assert out.stdout.strip() == '', out.stdout
+
+
+def test_bringup_sigterm_stops_everything(procs, tmp_path):
+    dom = domain_id()
+    p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', 'free_motion',
+                                '--output-dir', str(tmp_path / 'o'), '--domain-id', str(dom),
+                                '--no-report'], ros_env(dom))
+    deadline = time.monotonic() + 60
+    while 'simulation' not in procs.log('bringup') and 'started in' not in procs.log('bringup'):
+        assert time.monotonic() < deadline, procs.log('bringup')
+        assert p.poll() is None, procs.log('bringup')
+        time.sleep(0.2)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    p.wait(timeout=40)
+    log = procs.log('bringup')
+    assert p.returncode == 128 + signal.SIGTERM, log
+    assert 'all nodes stopped' in log
+    out = subprocess.run(['pgrep', '-f', f'{tmp_path}/o/params.yaml'], capture_output=True, text=True)
+    assert out.stdout.strip() == '', out.stdout
+    # the recording was finished on shutdown and opens
+    rec = read_recording(str(tmp_path / 'o' / 'recording.mcap'))
+    assert rec.counts()
+
+
+def test_bringup_refuses_a_bad_scenario(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: x\nduration: 1\nreference: {waypoints: [{time: 0, position: [0,0,0]}]}\n'
+                   'impedance: {natural_frequency_hz: 4, damping_ratio: 0.5, stiffnes: 3}\n')
+    r = subprocess.run([exe('shoulder_sim', 'bringup'), '--scenario', str(bad)],
+                       capture_output=True, text=True, timeout=60, env=ros_env(domain_id()))
+    assert r.returncode == 2
+    assert 'impedance.stiffnes' in r.stderr, r.stderr
+
+
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-v']))

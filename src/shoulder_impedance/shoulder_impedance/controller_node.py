@@ -20,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensation
 from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
-from shoulder_impedance.law import ImpedanceLaw, impedance_residual
+from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
 from shoulder_impedance.trajectory import CubicTrajectory, TrajectoryError
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.dynamics import ShoulderDynamics
@@ -71,10 +71,10 @@ class ImpedanceControllerNode(Node):
         k_full = d(self, 'stiffness_matrix', [0.0], 'K_D as 9 row-major values [N m/rad]')
         self.lag_comp_on = d(self, 'force_lag_compensation', True,
                              'pre-compensate the first-order force loop with the measured forces')
-        self.residual_cutoff = d(self, 'residual_filter_hz', 0.0,
-                                 'low-pass cutoff of the acceleration used in the eq. 21 '
-                                 'residual [Hz]; 0: raw finite differences',
-                                 float_range_=(0.0, 5000.0))
+        residual_cutoff = d(self, 'residual_filter_hz', 20.0,
+                            'cutoff of the critically damped low-pass applied to e and tau_e '
+                            'before the eq. 21 residual [Hz]; 0: raw finite differences',
+                            float_range_=(0.0, 1000.0))
         self.params = ri.load_description(params_file)
         try:
             if len(m_full) == 9 or len(b_full) == 9 or len(k_full) == 9:
@@ -92,6 +92,7 @@ class ImpedanceControllerNode(Node):
         self.law = ImpedanceLaw(self.dynamics, target,
                                 ForceDistribution(self.dynamics.kinematics, self.params.force_limits))
         self.lag = ForceLagCompensation(self.params.force_time_constant, self.params.force_limits)
+        self.residual = ResidualMonitor(target, residual_cutoff)
 
         self.pub_cmd = self.create_publisher(JointState, ri.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
         self.pub_err = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
@@ -108,8 +109,6 @@ class ImpedanceControllerNode(Node):
         self.torques: dict[int, np.ndarray] = {}       # stamp ns -> base-frame torque
         self.forces: dict[int, np.ndarray] = {}        # stamp ns -> measured forces
         self.last_t = None
-        self.last_e_dot = None
-        self.e_ddot = np.zeros(3)
         self.counts = {'samples': 0, 'rejected_states': 0, 'rejected_torques': 0,
                        'rejected_actuator_states': 0, 'references_accepted': 0,
                        'references_refused': 0, 'torque_missing': 0, 'force_missing': 0,
@@ -241,16 +240,7 @@ class ImpedanceControllerNode(Node):
         cmd.effort = [float(f) for f in forces]
         self.pub_cmd.publish(cmd)
 
-        # eq. 21 residual: e_ddot from the finite difference of e_dot between samples
-        if self.last_e_dot is not None and dt > 0.0:
-            raw = (out.error_rate - self.last_e_dot) / dt
-            if self.residual_cutoff > 0.0:
-                a = 1.0 - np.exp(-2.0 * np.pi * self.residual_cutoff * dt)
-                self.e_ddot = self.e_ddot + a * (raw - self.e_ddot)
-            else:
-                self.e_ddot = raw
-        res = impedance_residual(self.target, out.error, out.error_rate, self.e_ddot, tau_e)
-        self.last_e_dot = out.error_rate
+        res = self.residual.update(t, out.error, out.error_rate, tau_e)   # eq. 21
         self.last_t = t
         self.counts['samples'] += 1
         for pub, v in ((self.pub_err, out.error), (self.pub_res, res)):

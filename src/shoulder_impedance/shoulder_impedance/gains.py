@@ -68,7 +68,15 @@ def design_gains(natural_frequency, damping_ratio, desired_inertia) -> TargetImp
     Each argument is a scalar (same for every axis) or three values (theta_x, theta_y, theta_z).
     """
     def per_axis(name, v):
-        a = np.broadcast_to(np.asarray(v, dtype=float), (3,)).copy()
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise GainError(f'{name}: expected a number or three numbers, got {v!r}') from None
+        if a.ndim == 0:
+            a = np.full(3, float(a))
+        if a.shape != (3,):
+            raise GainError(f'{name}: expected a number or three numbers (theta_x, theta_y, '
+                            f'theta_z), got {v!r}')
         if not np.all(np.isfinite(a)) or np.any(a <= 0.0):
             raise GainError(f'{name}: must be positive and finite, got {v!r}')
         return a

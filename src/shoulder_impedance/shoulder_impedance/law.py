@@ -67,3 +67,63 @@ class ImpedanceLaw:
         dist: Distribution = self.distribution.distribute(theta, tau)
         return ControlOutput(tau=tau, forces=dist.forces, saturated=dist.saturated,
                              error=e, error_rate=e_dot)
+
+
+class ResidualMonitor:
+    """The eq. 21 residual from sampled signals, optionally low-pass filtered.
+
+    cutoff_hz = 0: raw, r = M_D e_ddot + B_D e_dot + K_D e - tau_e with e_dot from the state
+    estimate and e_ddot the finite difference of e_dot between samples (noise dominates it when
+    the sensors are noisy).
+    cutoff_hz > 0: e and tau_e both pass through the same critically damped second-order
+    low-pass F(s) = w^2 / (s + w)^2, w = 2 pi cutoff_hz (state-variable filter, exact
+    discretisation for each sample interval), whose states give e_f, e_f_dot, e_f_ddot without
+    differentiating noise. Eq. 21 is linear, so the result is the residual filtered by F:
+    r_f = M_D e_f_ddot + B_D e_f_dot + K_D e_f - tau_e_f.
+    """
+
+    def __init__(self, target: TargetImpedance, cutoff_hz: float = 0.0):
+        if not cutoff_hz >= 0.0:
+            raise ValueError(f'cutoff_hz must be >= 0, got {cutoff_hz}')
+        self.target = target
+        self.w = 2.0 * np.pi * float(cutoff_hz)
+        self._last_t = None
+        self._last_e_dot = None
+        self._e_ddot = np.zeros(3)
+        self._se = None       # filter states (x, v) for e, per axis: shape (2, 3)
+        self._st = None       # filter states for tau_e
+        self._dt = None
+        self._phi = self._gam = None
+
+    def _discretise(self, dt: float):
+        if self._dt is not None and abs(dt - self._dt) < 1e-12:
+            return
+        from scipy.linalg import expm
+        w = self.w
+        a = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * w, w * w], [0.0, 0.0, 0.0]]) * dt
+        m = expm(a)
+        self._phi, self._gam, self._dt = m[:2, :2], m[:2, 2], dt
+
+    def update(self, t: float, e, e_dot, tau_e) -> np.ndarray:
+        e = np.asarray(e, float)
+        tau_e = np.asarray(tau_e, float)
+        tg = self.target
+        if self.w <= 0.0:
+            e_dot = np.asarray(e_dot, float)
+            if self._last_t is not None and t > self._last_t:
+                self._e_ddot = (e_dot - self._last_e_dot) / (t - self._last_t)
+            self._last_t, self._last_e_dot = t, e_dot
+            return impedance_residual(tg, e, e_dot, self._e_ddot, tau_e)
+        if self._se is None:          # start at rest on the first sample
+            self._se = np.vstack([e, np.zeros(3)])
+            self._st = np.vstack([tau_e, np.zeros(3)])
+        elif t > self._last_t:
+            self._discretise(t - self._last_t)
+            # zero-order hold of the previous input over the interval
+            self._se = self._phi @ self._se + np.outer(self._gam, self._u_e)
+            self._st = self._phi @ self._st + np.outer(self._gam, self._u_t)
+        self._last_t = t
+        self._u_e, self._u_t = e, tau_e
+        x, v = self._se
+        acc = self.w * self.w * (e - x) - 2.0 * self.w * v
+        return impedance_residual(tg, x, v, acc, self._st[0])

@@ -37,9 +37,9 @@ class CubicTrajectory:
         v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=float)
         if v.shape != p.shape:
             raise TrajectoryError(f'velocities must have shape {p.shape}, got {v.shape}')
-        for name, a in (('time', t), ('position', p), ('velocity', v)):
+        for name, a in (('times', t), ('positions', p), ('velocities', v)):
             if not np.all(np.isfinite(a)):
-                raise TrajectoryError(f'waypoint {name}s must be finite')
+                raise TrajectoryError(f'waypoint {name} must be finite')
         if np.any(np.diff(t) <= 0.0):
             raise TrajectoryError(f'waypoint times must increase strictly, got {t.tolist()}')
         self.times, self.positions, self.velocities = t, p, v
@@ -48,11 +48,23 @@ class CubicTrajectory:
             self._check_workspace(angle_limits, check_samples)
 
     def _check_workspace(self, limits, n: int):
+        """Every waypoint and every segment's extrema (exact: roots of the cubic's derivative)."""
         lo, hi = limits
-        ts = [self.times[0]]
-        for a, b in zip(self.times[:-1], self.times[1:]):
-            ts.extend(np.linspace(a, b, n)[1:])
-        for t in ts:
+        ts = list(self.times)
+        for k in range(len(self.times) - 1):
+            t0, t1 = self.times[k], self.times[k + 1]
+            h = t1 - t0
+            p0, p1 = self.positions[k], self.positions[k + 1]
+            m0, m1 = self.velocities[k] * h, self.velocities[k + 1] * h
+            c3 = 2 * p0 + m0 - 2 * p1 + m1
+            c2 = -3 * p0 - 2 * m0 + 3 * p1 - m1
+            for ax in range(3):
+                # d/ds (c3 s^3 + c2 s^2 + m0 s + p0) = 3 c3 s^2 + 2 c2 s + m0
+                for s in np.roots([3 * c3[ax], 2 * c2[ax], m0[ax]]) if np.any(
+                        [c3[ax], c2[ax], m0[ax]]) else []:
+                    if abs(s.imag) < 1e-12 and 0.0 < s.real < 1.0:
+                        ts.append(t0 + s.real * h)
+        for t in sorted(ts):
             th = self.sample(t).position
             for name, x in zip(('theta_x', 'theta_y', 'theta_z'), th):
                 if not lo <= x <= hi:

@@ -148,7 +148,10 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     pulses = []
     ext = top.get('external_torque', {'pulses': []})
     ext = _mapping('external_torque', ext, {'pulses'}, set())
-    for i, p in enumerate(ext.get('pulses') or []):
+    pulses_raw = ext.get('pulses') or []
+    if not isinstance(pulses_raw, list):
+        raise ScenarioError(f'external_torque.pulses: expected a list of pulses, got {pulses_raw!r}')
+    for i, p in enumerate(pulses_raw):
         key = f'external_torque.pulses[{i}]'
         p = _mapping(key, p, {'start', 'end', 'torque', 'rise_time'}, {'start', 'end', 'torque'})
         start = _num(f'{key}.start', p['start'], nonneg=True)
@@ -188,7 +191,12 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
 
 def scenario_directory() -> str:
     from ament_index_python.packages import get_package_share_directory
-    return os.path.join(get_package_share_directory(PACKAGE), 'config', 'scenarios')
+    try:
+        share = get_package_share_directory(PACKAGE)
+    except (LookupError, OSError, ValueError) as exc:
+        raise ScenarioError(f'installed scenarios not found ({exc}); source install/setup.bash '
+                            'or give the path of a scenario file') from exc
+    return os.path.join(share, 'config', 'scenarios')
 
 
 def list_scenarios() -> list[str]:

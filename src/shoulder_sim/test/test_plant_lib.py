@@ -1,0 +1,324 @@
+"""shoulder_sim.plant (library): integration, force loop, saturation, end stops, sensor noise.
+
+References written here: a fixed-step RK4 of forward_dynamics (10x finer than the plant's
+substep), the exact RK4 amplification factor of the linear force loop, the static balance at
+an end stop, and chi-square-based bounds on the sample RMS of the sensor noise.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shoulder_description import load_parameters
+from shoulder_kinematics.dynamics import ShoulderDynamics
+from shoulder_sim.plant import PlantSimulator, SensorSample, hold_force
+
+YAML = Path(__file__).resolve().parents[2] / 'shoulder_description' / 'config' / \
+    'hydraulic_shoulder.yaml'
+LIM = math.pi / 6
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_parameters(YAML)
+
+
+def _rk4(dyn, theta, theta_dot, forces, tau_e, h, n):
+    """n RK4 steps of theta_ddot = forward_dynamics(theta, theta_dot, J^T F, tau_e), F constant."""
+    forces = np.asarray(forces, float)
+    tau_e = np.asarray(tau_e, float)
+
+    def f(th, thd):
+        tau = dyn.kinematics.jacobian_theta(th).T @ forces
+        return thd, dyn.forward_dynamics(th, thd, tau, tau_e)
+
+    th, thd = np.array(theta, float), np.array(theta_dot, float)
+    for _ in range(n):
+        k1 = f(th, thd)
+        k2 = f(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1])
+        k3 = f(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1])
+        k4 = f(th + h * k3[0], thd + h * k3[1])
+        th = th + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        thd = thd + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return th, thd
+
+
+def _penetration(params, lengths):
+    lo, hi = params.length_limits
+    return np.maximum(lengths - hi, 0.0) + np.maximum(lo - lengths, 0.0)
+
+
+# ---------------------------------------------------------------------------- rigid-body integration
+CASES = {
+    # zero force: the upright body falls under gravity (0.3 s keeps it inside the workspace)
+    'zero_force': (np.zeros(4), np.zeros(3)),
+    # constant forces and a generalized external torque (eq. 14 sign)
+    'forces_and_tau_e': (np.array([4.0, -2.5, 1.0, 3.0]), np.array([0.5, -0.8, 0.05])),
+}
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+@pytest.mark.parametrize('dt,substeps', [(1e-3, 4), (5e-3, 1)])
+def test_matches_independent_fine_rk4(params, case, dt, substeps):
+    forces, tau_e = CASES[case]
+    theta0, theta_dot0 = np.array([0.05, -0.04, 0.02]), np.array([0.3, -0.2, 0.5])
+    t_end = 0.3
+    n = int(round(t_end / dt))
+    sim = PlantSimulator(params, substeps=substeps, actuator_dynamics=False)
+    sim.reset(theta0, theta_dot0)
+    for _ in range(n):
+        sim.step(forces, tau_e, dt)
+        assert not sim.end_stop_active and not sim.saturated
+        np.testing.assert_array_equal(sim.forces, forces)
+    assert sim.time == pytest.approx(t_end, rel=1e-12)
+    dyn = ShoulderDynamics(params)
+    h = dt / substeps
+    th_ref, thd_ref = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h / 10.0, 10 * n * substeps)
+    th_h, thd_h = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h, n * substeps)
+    # RK4's global error is C h^4: the step-h run is off the reference by E (the reference itself
+    # by E / 10^4), so the plant (RK4 with step h) must be within E (1 + 1e-4) plus rounding
+    err_th, err_thd = np.abs(th_h - th_ref).max(), np.abs(thd_h - thd_ref).max()
+    assert err_th < 1e-6 and err_thd < 1e-5       # the reference itself is meaningful
+    rounding = 1e-12
+    assert np.abs(sim.theta - th_ref).max() <= err_th * (1 + 1e-4) + rounding
+    assert np.abs(sim.theta_dot - thd_ref).max() <= err_thd * (1 + 1e-4) + rounding
+    # it moved: the check is not about a body at rest
+    assert np.abs(sim.theta - theta0).max() > 0.05
+
+
+@pytest.mark.parametrize('gravity', ['hanging', 'zero'])
+def test_energy_conserved_with_zero_force(params, gravity):
+    """1 s at 1 kHz with 4 substeps; measured drift ~1e-14 relative (limit 1e-6).
+
+    With the description's gravity the upright body falls out of the workspace within 1 s, so
+    the body hangs (gravity along +z: a stable pendulum, energy swaps between T and U) or
+    floats (zero gravity: free rigid-body rotation, T alone).
+    """
+    g = [0.0, 0.0, 9.81] if gravity == 'hanging' else [0.0, 0.0, 0.0]
+    p = dataclasses.replace(params, gravity=np.array(g))
+    sim = PlantSimulator(p, substeps=4, actuator_dynamics=False)
+    sim.reset([0.15, -0.1, 0.05], [0.3, -0.2, 0.25])
+    e0 = sim.energy()
+    energies, kinetic = [e0], []
+    for _ in range(1000):
+        sim.step(np.zeros(4), np.zeros(3), 1e-3)
+        assert sim.kin.in_workspace(sim.theta) and not sim.end_stop_active
+        energies.append(sim.energy())
+        kinetic.append(sim.dynamics.kinetic_energy(sim.theta, sim.theta_dot))
+    scale = max(kinetic)                 # the energy that is exchanged / carried
+    drift = np.abs(np.array(energies) - e0).max() / scale
+    assert drift <= 1e-6, drift
+    if gravity == 'hanging':
+        assert max(kinetic) - min(kinetic) > 0.1 * scale       # a real exchange with U
+
+
+# ---------------------------------------------------------------------------- actuator dynamics
+def test_force_follows_first_order_lag(params):
+    dt, substeps = 1e-3, 4
+    sim = PlantSimulator(params, substeps=substeps, actuator_dynamics=True)
+    t_f = params.force_time_constant
+    assert t_f == pytest.approx(1.0 / (2 * math.pi * 50.0), rel=1e-15)
+    f_cmd = np.array([300.0, -200.0, 150.0, -50.0])
+    x = dt / substeps / t_f
+    # RK4 on F' = (U - F) / T multiplies F - U by the 4th-order Taylor polynomial of exp(-x)
+    r = 1.0 - x + x ** 2 / 2 - x ** 3 / 6 + x ** 4 / 24
+    for n in range(1, 21):
+        sim.step(f_cmd, np.zeros(3), dt)
+        m = n * substeps
+        np.testing.assert_allclose(sim.forces, f_cmd * (1.0 - r ** m), rtol=1e-12, atol=1e-12)
+        # against the continuous lag 1 - exp(-t / T): |r^m - exp(-m x)| <= m x^5 / 120
+        analytic = f_cmd * (1.0 - math.exp(-n * dt / t_f))
+        bound = m * x ** 5 / 120.0 * np.abs(f_cmd) + 1e-12
+        assert np.all(np.abs(sim.forces - analytic) <= bound), (n, sim.forces - analytic, bound)
+    # after 20 ms = 6.3 T the force is within 0.2 % of the command, not there yet
+    assert np.all(np.abs(sim.forces - f_cmd) < 2e-3 * np.abs(f_cmd))
+    assert np.all(np.abs(sim.forces - f_cmd) > 1e-3 * np.abs(f_cmd))
+
+
+def test_force_lag_starts_from_the_reset_forces(params):
+    """The force loop starts from the reset forces and does not depend on the motion."""
+    sim = PlantSimulator(params, substeps=2, actuator_dynamics=True)
+    sim.reset([0.1, 0.0, -0.1], [0.5, 0.5, 0.5], forces=[100.0, 100.0, 100.0, 100.0])
+    sim.step(np.full(4, 200.0), np.zeros(3), 1e-3)
+    x = 0.5e-3 / params.force_time_constant
+    r = 1.0 - x + x ** 2 / 2 - x ** 3 / 6 + x ** 4 / 24
+    np.testing.assert_allclose(sim.forces, 200.0 - 100.0 * r ** 2, rtol=1e-13)
+
+
+# ---------------------------------------------------------------------------- saturation
+@pytest.mark.parametrize('actuator_dynamics', [False, True])
+def test_force_saturation(params, actuator_dynamics):
+    lo, hi = params.force_limits
+    sim = PlantSimulator(params, substeps=2, actuator_dynamics=actuator_dynamics)
+    cmd = np.array([hi + 500.0, lo - 1.0, 10.0, -10.0])
+    sim.step(cmd, np.zeros(3), 1e-3)
+    assert sim.saturated
+    for _ in range(30 if actuator_dynamics else 0):
+        sim.step(cmd, np.zeros(3), 1e-3)
+        assert sim.saturated
+    clipped = np.array([hi, lo, 10.0, -10.0])
+    if actuator_dynamics:
+        # the force approaches the clipped command, never the raw one
+        assert np.all(sim.forces <= hi) and np.all(sim.forces >= lo)
+        np.testing.assert_allclose(sim.forces, clipped, rtol=1e-3)
+    else:
+        np.testing.assert_array_equal(sim.forces, clipped)
+    sim.step(clipped, np.zeros(3), 1e-3)
+    assert not sim.saturated
+    sim.step([hi, lo, 0.0, 0.0], np.zeros(3), 1e-3)       # exactly at the limits: not saturated
+    assert not sim.saturated
+
+
+# ---------------------------------------------------------------------------- end stops
+def test_end_stop_holds_the_actuator_at_its_limit(params):
+    lo, hi = params.length_limits
+    tau_e = np.array([-30.0, 0.0, 0.0])        # drives theta_x positive (eq. 14 sign)
+    dt = 1e-3
+    # without end stops the same drive takes actuators 1, 2 far below their minimum length
+    free = PlantSimulator(params, substeps=4, actuator_dynamics=False, end_stop_stiffness=0.0)
+    worst = 0.0
+    for _ in range(400):
+        free.step(np.zeros(4), tau_e, dt)
+        worst = max(worst, _penetration(params, free.kin.lengths(free.theta)).max())
+        if worst > 0.02:
+            break
+    assert worst > 0.02
+    sim = PlantSimulator(params, substeps=4, actuator_dynamics=False)
+    pen_before = 0.0
+    contact = None
+    max_pen = 0.0
+    for k in range(3000):
+        sim.step(np.zeros(4), tau_e, dt)
+        pen = _penetration(params, sim.kin.lengths(sim.theta))
+        if contact is None:
+            if pen.max() == 0.0 and pen_before == 0.0:
+                assert not sim.end_stop_active, k          # nothing touches a stop yet
+            if pen.max() > 0.0:
+                contact = k
+        pen_before = pen.max()
+        max_pen = max(max_pen, pen.max())
+    assert contact is not None
+    # settled on the stop of actuators 1 and 2 (lower limit), 3 and 4 free
+    lengths = sim.kin.lengths(sim.theta)
+    assert sim.end_stop_active
+    assert np.abs(sim.theta_dot).max() < 1e-9
+    assert np.all(lengths[:2] < lo) and np.all(lengths[2:] > lo) and np.all(lengths < hi)
+    assert max_pen < 5e-3                     # a small penetration, also during the impact
+    # static balance: J^T (F + F_stop) = G + tau_e with F_stop_i = k (l_min - l_i) on 1, 2
+    j = sim.kin.jacobian_theta(sim.theta)
+    rhs = sim.dynamics.gravity(sim.theta) + tau_e
+    delta = np.linalg.lstsq(sim.k_stop * j[:2].T, rhs, rcond=None)[0]
+    np.testing.assert_allclose(lo - lengths[:2], delta, rtol=1e-6)
+    assert np.linalg.norm(sim.k_stop * j[:2].T @ delta - rhs) <= 1e-9 * np.linalg.norm(rhs)
+    # pull it back off the stop: the flag flips back
+    for _ in range(200):
+        sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+        if _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0:
+            sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+            break
+    assert _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0
+    assert not sim.end_stop_active
+
+
+# ---------------------------------------------------------------------------- sensors
+def _samples(params, seed, n, noise=True):
+    sim = PlantSimulator(params, noise=noise, seed=seed, actuator_dynamics=False)
+    sim.reset([0.1, -0.05, 0.2], forces=[10.0, -20.0, 30.0, -40.0])
+    out = [sim.sense() for _ in range(n)]
+    return sim, np.array([s.lengths for s in out]), np.array([s.forces for s in out])
+
+
+def test_noise_is_seeded(params):
+    _, l1, f1 = _samples(params, 7, 50)
+    _, l2, f2 = _samples(params, 7, 50)
+    _, l3, f3 = _samples(params, 8, 50)
+    np.testing.assert_array_equal(l1, l2)
+    np.testing.assert_array_equal(f1, f2)
+    assert np.all(l1 != l3) and np.all(f1 != f3)
+    # successive samples differ
+    assert np.all(l1[0] != l1[1])
+
+
+def test_noise_levels_match_the_description(params):
+    n = 5000
+    sim, lengths, forces = _samples(params, 3, n)
+    dl = lengths - sim.kin.lengths(sim.theta)[None, :]
+    df = forces - sim.forces[None, :]
+    m = dl.size                                   # 4 n samples per quantity
+    # sample RMS of m Gaussian samples: relative standard deviation 1 / sqrt(2 m); 5 sigma
+    tol = 5.0 / math.sqrt(2 * m)
+    for d, sigma in ((dl, params.length_noise_rms), (df, params.force_noise_rms)):
+        assert sigma > 0.0
+        rms = math.sqrt(float(np.mean(d ** 2)))
+        assert abs(rms / sigma - 1.0) <= tol, (rms, sigma, tol)
+        # per channel too (m = n each), and zero mean within 5 sigma / sqrt(n)
+        for i in range(4):
+            assert abs(math.sqrt(float(np.mean(d[:, i] ** 2))) / sigma - 1.0) <= 5.0 / math.sqrt(2 * n)
+            assert abs(float(np.mean(d[:, i]))) <= 5.0 * sigma / math.sqrt(n)
+    # channels are independent: correlations within 5 / sqrt(n)
+    c = np.corrcoef(dl.T)
+    assert np.abs(c - np.eye(4)).max() <= 5.0 / math.sqrt(n)
+
+
+def test_noise_off_gives_exact_lengths_and_forces(params):
+    sim, lengths, forces = _samples(params, 3, 5, noise=False)
+    s = sim.sense()
+    assert isinstance(s, SensorSample)
+    np.testing.assert_array_equal(s.lengths, sim.kin.lengths(sim.theta))
+    np.testing.assert_array_equal(s.forces, sim.forces)
+    np.testing.assert_array_equal(lengths, np.tile(sim.kin.lengths(sim.theta), (5, 1)))
+    np.testing.assert_array_equal(forces, np.tile([10.0, -20.0, 30.0, -40.0], (5, 1)))
+    # the returned forces are a copy
+    s.forces[0] = 1e9
+    assert sim.forces[0] == 10.0
+
+
+def test_sensing_does_not_change_the_state(params):
+    sim, _, _ = _samples(params, 1, 100)
+    np.testing.assert_array_equal(sim.theta, [0.1, -0.05, 0.2])
+    np.testing.assert_array_equal(sim.forces, [10.0, -20.0, 30.0, -40.0])
+
+
+# ---------------------------------------------------------------------------- hold_force
+def test_hold_force_balances_gravity(params):
+    dyn = ShoulderDynamics(params)
+    rng = np.random.default_rng(5)
+    for theta in [np.zeros(3)] + [rng.uniform(-LIM, LIM, 3) for _ in range(20)]:
+        f = hold_force(params, theta)
+        assert f.shape == (4,)
+        j = dyn.kinematics.jacobian_theta(theta)
+        g = dyn.gravity(theta)
+        np.testing.assert_allclose(j.T @ f, g, rtol=0, atol=1e-12 * (1 + np.linalg.norm(g)))
+        acc = dyn.forward_dynamics(theta, np.zeros(3), j.T @ f)
+        assert np.abs(acc).max() <= 1e-11, acc
+        # minimum norm: orthogonal to the internal-force direction
+        n = np.linalg.svd(j.T)[2][-1]
+        assert abs(f @ n) <= 1e-12 * (1 + np.linalg.norm(f))
+    # gravity off the vertical gives non-zero forces
+    assert np.abs(hold_force(params, [0.2, -0.1, 0.0])).max() > 1.0
+
+
+def test_plant_holds_still_with_hold_force(params):
+    theta = np.array([0.2, -0.15, 0.1])
+    f = hold_force(params, theta)
+    sim = PlantSimulator(params, substeps=4, actuator_dynamics=True)
+    sim.reset(theta, forces=f)                 # already at the hold forces: the lag stays put
+    for _ in range(100):
+        sim.step(f, np.zeros(3), 1e-3)
+    np.testing.assert_allclose(sim.forces, f, rtol=0, atol=1e-9)
+    # unstable equilibrium: rounding grows like exp(5.4 t), still tiny after 0.1 s
+    np.testing.assert_allclose(sim.theta, theta, rtol=0, atol=1e-10)
+    assert np.abs(sim.theta_dot).max() < 1e-9
+    # and without them it falls
+    sim.reset(theta)
+    sim.step(np.zeros(4), np.zeros(3), 1e-3)
+    assert np.abs(sim.theta_dot).max() > 1e-3
+
+
+def test_substeps_validated(params):
+    with pytest.raises(ValueError, match='substeps'):
+        PlantSimulator(params, substeps=0)

@@ -14,6 +14,7 @@ tau_e has the sign of eq. 14 (a positive tau_e drives theta negative).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,13 +97,14 @@ class ResidualMonitor:
         self._phi = self._gam = None
 
     def _discretise(self, dt: float):
+        """Exact zero-order-hold discretisation of x'' = w^2 (u - x) - 2 w x' over dt."""
         if self._dt is not None and abs(dt - self._dt) < 1e-12:
             return
-        from scipy.linalg import expm
         w = self.w
-        a = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * w, w * w], [0.0, 0.0, 0.0]]) * dt
-        m = expm(a)
-        self._phi, self._gam, self._dt = m[:2, :2], m[:2, 2], dt
+        q = math.exp(-w * dt)
+        self._phi = np.array([[q * (1.0 + w * dt), q * dt], [-q * w * w * dt, q * (1.0 - w * dt)]])
+        self._gam = np.array([1.0 - q * (1.0 + w * dt), q * w * w * dt])
+        self._dt = dt
 
     def update(self, t: float, e, e_dot, tau_e) -> np.ndarray:
         e = np.asarray(e, float)

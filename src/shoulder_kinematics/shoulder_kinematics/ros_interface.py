@@ -29,10 +29,11 @@ CLOCK = '/clock'                         # rosgraph_msgs/Clock, plant
 DIAGNOSTICS = '/diagnostics'             # diagnostic_msgs/DiagnosticArray, every node
 START_SERVICE = 'sim/start'              # std_srvs/Trigger, plant (lockstep start under bringup)
 
-# Control-loop data: reliable, keep the last 10 (a late sample is worse than none, but the
-# lockstep loop must not lose the one message it waits for).
+# Control-loop subscriptions: reliable (the lockstep loop must not lose the one message it
+# waits for) and keep only the newest sample: a node that falls behind in realtime mode
+# skips to the latest sample instead of working through a backlog of stale ones.
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                      depth=10, durability=DurabilityPolicy.VOLATILE)
+                      depth=1, durability=DurabilityPolicy.VOLATILE)
 # Publishers keep more history: a reliable writer drops unacknowledged samples once its
 # history is full, so a recorder that falls behind for a moment would lose them.
 PUBLISH_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,

@@ -63,6 +63,10 @@ class ShoulderKinematics:
         u = params.platform_points
         self._a = [tuple(float(x) for x in row) for row in a]
         self._u = [tuple(float(x) for x in row) for row in u]
+        if any(abs(row[2]) > 0.0 for row in self._a) or any(abs(row[0]) > 0.0 for row in self._u):
+            raise ValueError('the kinematics assume base points in z = 0 and moving points with '
+                             'no x part (seed eqs. 5-6)')
+        self._au = [((ax, ay), (uy, uz)) for (ax, ay, _), (_, uy, uz) in zip(self._a, self._u)]
         self._a_np = np.array(a)
         self._u_np = np.array(u)
         self._ld = params.attachment_half_distance
@@ -125,26 +129,29 @@ class ShoulderKinematics:
 
     # ------------------------------------------------------------------ Jacobians
     def _jacobians(self, tx: float, ty: float, tz: float):
-        """(lengths, dl/domega rows, dl/dtheta rows) as float lists (the hot path of FK)."""
+        """(lengths, dl/domega rows, dl/dtheta rows) as float lists (the hot path of FK).
+
+        Uses the structure of seed eqs. 5-6: base points lie in z = 0 (so
+        b x s = (a x b) / l) and the moving points have no x part.
+        """
         cx, sx = math.cos(tx), math.sin(tx)
         cy, sy = math.cos(ty), math.sin(ty)
         cz, sz = math.cos(tz), math.sin(tz)
-        r = (cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
-             sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
-             -sy, cy * sx, cy * cx)
-        e0, e1, e2 = r[0], r[3], r[6]      # first column of E(theta) = first column of R
+        # columns 2 and 3 of R; the first column of R is also the first column of E(theta)
+        r01, r11, r21 = cz * sy * sx - sz * cx, sz * sy * sx + cz * cx, cy * sx
+        r02, r12, r22 = cz * sy * cx + sz * sx, sz * sy * cx - cz * sx, cy * cx
+        e0, e1, e2 = cz * cy, sz * cy, -sy
         ls, jw, jt = [], [], []
-        for (ax, ay, az), (ux, uy, uz) in zip(self._a, self._u):
-            bx = r[0] * ux + r[1] * uy + r[2] * uz
-            by = r[3] * ux + r[4] * uy + r[5] * uz
-            bz = r[6] * ux + r[7] * uy + r[8] * uz
-            lx, ly, lz = bx - ax, by - ay, bz - az
-            li = math.sqrt(lx * lx + ly * ly + lz * lz)
+        for (ax, ay), (uy, uz) in self._au:
+            bx = r01 * uy + r02 * uz
+            by = r11 * uy + r12 * uz
+            bz = r21 * uy + r22 * uz
+            lx, ly = bx - ax, by - ay
+            li = math.sqrt(lx * lx + ly * ly + bz * bz)
             inv = 1.0 / li
-            # b x s with s = L / l
-            wx = (by * lz - bz * ly) * inv
-            wy = (bz * lx - bx * lz) * inv
-            wz = (bx * ly - by * lx) * inv
+            wx = ay * bz * inv                  # (a x b) / l  ==  b x s
+            wy = -ax * bz * inv
+            wz = (ax * by - ay * bx) * inv
             ls.append(li)
             jw.append((wx, wy, wz))
             # times E = [col1(R), (-sz, cz, 0), (0, 0, 1)]

@@ -297,9 +297,14 @@ def run(argv=None) -> int:
             print(f'bringup: started {c.name} (pid {c.proc.pid}), log {c.log_path}', flush=True)
         monitor = Monitor(use_sim_time=False)
         ri = monitor.ri
-        n_state_subs = 2 + (0 if args.no_record else 1)
-        expect = {ri.ACTUATOR_STATES: (1, n_state_subs), ri.PLATFORM_STATE: (1, 1),
-                  ri.ACTUATOR_COMMANDS: (1, 1), ri.EXTERNAL_TORQUE: (1, 1), ri.REFERENCE: (1, 1)}
+        rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
+        expect = {ri.ACTUATOR_STATES: (1, 2 + rec), ri.PLATFORM_STATE: (1, 1 + rec),
+                  ri.ACTUATOR_COMMANDS: (1, 1 + rec), ri.EXTERNAL_TORQUE: (1, 1 + rec),
+                  ri.REFERENCE: (1, 1 + rec), ri.PLATFORM_POSE: (1, rec),
+                  ri.IMPEDANCE_ERROR: (1, rec), ri.IMPEDANCE_RESIDUAL: (1, rec)}
+        if not args.no_plant:
+            expect[ri.TRUE_STATE] = (1, rec)
+            expect[ri.CLOCK] = (1, 2 + rec)    # estimator, controller (sim time), recorder
         if args.no_plant:
             print('bringup: hardware mode: waiting for a driver publishing '
                   f'{NAMESPACE}/{ri.ACTUATOR_STATES} and {NAMESPACE}/{ri.EXTERNAL_TORQUE}', flush=True)
@@ -317,6 +322,7 @@ def run(argv=None) -> int:
                                    f'{args.connect_timeout:g} s: ' + '; '.join(missing))
             monitor.spin_for(0.1)
             missing = monitor.missing_connections(expect)
+        monitor.spin_for(0.5)    # endpoint matching trails the graph information slightly
         print('bringup: graph connected', flush=True)
         monitor.send_reference(scenario)
         # wait until the controller says it has the reference

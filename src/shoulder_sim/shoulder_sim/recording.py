@@ -2,8 +2,8 @@
 
 Writing (`McapRecorder`)
     One MCAP file, profile ``ros2``: every topic gets a ``ros2msg`` Schema (the full
-    concatenated message definition, dependencies appended in the rosbag2 / Foxglove format
-    ``================================================================================\\nMSG: pkg/Name``)
+    concatenated message definition, each dependency appended in the rosbag2 / Foxglove format:
+    a line of 80 ``=``, then ``MSG: pkg/Name``, then its .msg text; see `message_definition`)
     and a Channel with message_encoding ``cdr``; messages are the serialized CDR bytes exactly as
     received (``raw=True`` subscriptions), so nothing is decoded on the hot path.
 
@@ -22,9 +22,12 @@ What survives an interruption
       flushed is complete on disk, as the operating system holds it even though the process
       died. `read_recording` detects the missing footer and recovers by a linear scan: every
       complete chunk is read (its CRC checked), a partially written trailing record is dropped.
-      What is lost is the chunk still in memory: at most the last ``flush_interval`` seconds
-      (wall clock, default 0.5 s) of messages (or ``chunk_size`` bytes, whichever is less).
-      `Recording.truncated` is then True. A power loss can lose more (no fsync is made).
+      What is lost is the chunk still in memory: at most the messages of the last
+      ``flush_interval`` seconds (wall clock, default 0.5 s; fewer if ``chunk_size`` bytes
+      came first), and the schemas/channels registered since the last flush (they travel in
+      the chunks too). `Recording.truncated` is then True; the official ``mcap recover`` CLI
+      can rewrite such a file into a finished one. A power loss can lose more: nothing is
+      fsynced before close().
     * A file killed before the header was flushed (empty or shorter than the MCAP magic) is
       unusable: `read_recording` raises `RecordingError` saying so.
 
@@ -398,14 +401,14 @@ def _decode_all(records, decoder_factory, topics, out: dict, schemas: dict) -> N
         elif isinstance(record, Channel):
             channels[record.id] = record
             schema = schema_by_id.get(record.schema_id)
-            if topics is None or record.topic in topics:
+            if topics is None or topics(record.topic):
                 schemas[record.topic] = schema.name if schema is not None else ''
                 out.setdefault(record.topic, [])
         elif isinstance(record, Message):
             channel = channels.get(record.channel_id)
             if channel is None:
                 raise RecordingError(f'message on unknown channel id {record.channel_id}')
-            if topics is not None and channel.topic not in topics:
+            if topics is not None and not topics(channel.topic):
                 continue
             dec = decoders.get(channel.id)
             if dec is None:
@@ -424,7 +427,8 @@ def read_recording(path: str, topics: Iterable[str] | None = None, *,
 
     Each topic's list is sorted by log time (stable: equal log times keep the file order).
 
-    topics: only these (full names, e.g. '/shoulder/platform_state'); None: all.
+    topics: only these; an absolute name ('/shoulder/platform_state') matches exactly, a
+        relative one ('platform_state', 'sim/true_state') any topic ending in it; None: all.
     A file without footer (the writer was killed) is recovered by a linear scan of its complete
     chunks (``Recording.truncated`` True; a RecordingError instead if allow_truncated is
     False). Raises RecordingError for a missing, empty or non-MCAP file.
@@ -435,7 +439,7 @@ def read_recording(path: str, topics: Iterable[str] | None = None, *,
     from mcap_ros2.decoder import DecoderFactory
 
     path = str(path)
-    wanted = None if topics is None else set(topics)
+    wanted = _topic_matcher(topics)
     if not os.path.isfile(path):
         raise RecordingError(f'{path}: no such file')
     with open(path, 'rb') as f:
@@ -453,15 +457,22 @@ def read_recording(path: str, topics: Iterable[str] | None = None, *,
                 summary = reader.get_summary()
                 out: dict[str, list] = {}
                 schemas: dict[str, str] = {}
+                selected = None
                 if summary is not None:
+                    selected = []
                     for ch in summary.channels.values():
-                        if wanted is None or ch.topic in wanted:
+                        if wanted is None or wanted(ch.topic):
                             sch = summary.schemas.get(ch.schema_id)
                             schemas[ch.topic] = sch.name if sch is not None else ''
                             out.setdefault(ch.topic, [])
+                            selected.append(ch.topic)
+                if wanted is None:
+                    selected = None
+                elif selected is None:
+                    raise RecordingError(f'{path}: finished MCAP file without a summary section')
                 # File order (cheaper than the reader's log-time merge), sorted per topic below.
                 for _schema, channel, message, decoded in reader.iter_decoded_messages(
-                        topics=None if wanted is None else sorted(wanted), log_time_order=False):
+                        topics=selected, log_time_order=False):
                     out.setdefault(channel.topic, []).append((message.log_time, decoded))
                 for msgs in out.values():
                     msgs.sort(key=lambda item: item[0])
@@ -485,6 +496,21 @@ def read_recording(path: str, topics: Iterable[str] | None = None, *,
         msgs.sort(key=lambda item: item[0])
     return Recording(out, path=path, schemas=schemas, truncated=True,
                      dropped_bytes=len(data) - end)
+
+
+def _topic_matcher(topics):
+    """None (all topics) or a predicate: an absolute entry matches exactly, a relative one
+    ('platform_state') matches any topic ending in '/platform_state'."""
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        topics = [topics]
+    absolute = {t for t in topics if t.startswith('/')}
+    relative = tuple('/' + t for t in topics if not t.startswith('/'))
+
+    def matches(topic: str) -> bool:
+        return topic in absolute or (bool(relative) and topic.endswith(relative))
+    return matches
 
 
 def _until_eof(records):

@@ -1,0 +1,281 @@
+"""recorder: writes the shoulder topics to one MCAP file (raw CDR, nothing decoded).
+
+    ros2 run shoulder_sim recorder --ros-args -r __ns:=/shoulder \\
+        -p output_path:=/tmp/run/recording.mcap [-p use_sim_time:=true] [-p topics:=[...]]
+
+Parameters (read only):
+  output_path (string, required)   the .mcap file to write (parent directories are created; an
+                                   existing file is overwritten).
+  topics (string[])                the topics to record; relative names are resolved in the
+                                   node's namespace. Default: the contract topics. The type of a
+                                   contract topic is known; any other entry is either
+                                   'name:pkg/msg/Type' (quote it on the command line:
+                                   -p "topics:=['a', 'b:std_msgs/msg/String']") or just a name
+                                   whose type is taken from the ROS graph once a publisher
+                                   appears.
+  flush_interval (double, 0.5 s)   wall-clock period at which the chunk in progress is written
+                                   out: the most a SIGKILL can lose (see shoulder_sim.recording).
+  executor (string, 'events')      'events': rclpy.experimental.EventsExecutor (C++ dispatch,
+                                   ~50 us of CPU per message: ~10 topics at 1 kHz fit);
+                                   'single': SingleThreadedExecutor (~4x the CPU per message).
+
+Every message is written with log_time = publish_time = the node clock at reception (sim time
+under bringup, which passes use_sim_time:=true). Subscriptions: reliable, keep last 1000,
+volatile; the reference topic: reliable, transient local, depth 1 (it is latched). Volatile
+topics are recorded from the moment a publisher is matched: start the recorder first and wait
+for the match (bringup checks the subscription counts). A publisher offering best-effort QoS does
+not match (logged as a warning naming the topic).
+
+Stopping: SIGINT and SIGTERM set a flag that the spin loop checks at least every 0.1 s; the file
+is then closed (summary, indexes, footer: a complete MCAP) and the number of messages per topic
+is logged. The signal never interrupts a write half way (rclpy's own signal handlers are not
+installed, so no KeyboardInterrupt can land inside a callback). SIGKILL leaves a file without
+footer whose flushed chunks read_recording recovers (see shoulder_sim.recording).
+Exit codes: 0 after a normal stop, 2 for a bad configuration (e.g. empty output_path), 1 when
+the file cannot be written.
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import threading
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from shoulder_sim.recording import (CONTRACT_TYPES, DEFAULT_FLUSH_INTERVAL, McapRecorder,
+                                    RecordingError)
+
+DEFAULT_TOPICS = [
+    'actuator_states', 'actuator_commands', 'platform_state', 'platform_pose', 'reference',
+    'external_torque', 'impedance_error', 'impedance_residual', 'sim/true_state',
+    '/clock', '/diagnostics',
+]
+LATCHED = ('reference',)        # relative names recorded with transient-local durability
+
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ConfigurationError(ValueError):
+    pass
+
+
+def message_class(type_name: str):
+    """The Python message class of 'pkg/msg/Name'."""
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        raise ConfigurationError(f'message type {type_name!r}: expected pkg/msg/Name')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ConfigurationError(f'message type {type_name!r} cannot be imported: {exc}') from exc
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        self.declare_parameter('output_path', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='MCAP file to write (required), e.g. /tmp/run/recording.mcap'))
+        self.declare_parameter('topics', list(DEFAULT_TOPICS), ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            description='Topics to record: relative names resolve in the node namespace; '
+                        "'name:pkg/msg/Type' states the type of a non-contract topic, a bare "
+                        'non-contract name takes its type from the graph.'))
+        self.declare_parameter('flush_interval', DEFAULT_FLUSH_INTERVAL, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+            description='Wall-clock seconds between chunk flushes (the most a SIGKILL loses).'))
+        self.declare_parameter('executor', 'events', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="'events' (rclpy EventsExecutor, default: fast enough for the 1 kHz "
+                        "topics) or 'single' (SingleThreadedExecutor)."))
+        self.executor_kind = self.get_parameter('executor').value
+        if self.executor_kind not in ('events', 'single'):
+            raise ConfigurationError(f"parameter 'executor': expected 'events' or 'single', "
+                                     f'got {self.executor_kind!r}')
+        self.output_path = self.get_parameter('output_path').value
+        if not isinstance(self.output_path, str) or not self.output_path.strip():
+            raise ConfigurationError(
+                "parameter 'output_path' is required and must not be empty "
+                '(e.g. -p output_path:=/tmp/run/recording.mcap)')
+        flush_interval = float(self.get_parameter('flush_interval').value)
+        if not flush_interval > 0.0:
+            raise ConfigurationError(f"parameter 'flush_interval' must be positive, got "
+                                     f'{flush_interval}')
+        entries = list(self.get_parameter('topics').value or [])
+        if not entries:
+            raise ConfigurationError("parameter 'topics' is empty: nothing to record")
+
+        contract = {self.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
+        latched = {self.resolve_topic_name(k) for k in LATCHED}
+        plan: dict[str, str | None] = {}          # resolved topic -> type (None: from graph)
+        for entry in entries:
+            name, _, type_name = str(entry).partition(':')
+            name, type_name = name.strip(), type_name.strip()
+            if not name:
+                raise ConfigurationError(f"parameter 'topics': bad entry {entry!r}")
+            try:
+                resolved = self.resolve_topic_name(name)
+            except Exception as exc:   # rclpy raises several kinds for invalid names
+                raise ConfigurationError(f"parameter 'topics': invalid topic name {name!r}: "
+                                         f'{exc}') from exc
+            plan[resolved] = type_name or contract.get(resolved)
+        for topic, type_name in plan.items():
+            if type_name is not None:
+                message_class(type_name)        # fail early on an unknown type
+
+        try:
+            self.recorder = McapRecorder(self.output_path, flush_interval=flush_interval)
+        except RecordingError as exc:
+            raise OSError(str(exc)) from exc
+        self._latched = latched
+        self._subscriptions_by_topic: dict[str, object] = {}
+        self._pending: set[str] = set()
+        try:
+            for topic, type_name in plan.items():
+                if type_name is None:
+                    self._pending.add(topic)
+                else:
+                    self._subscribe(topic, type_name)
+        except RecordingError as exc:     # e.g. a .msg definition not found
+            self.recorder.close()
+            raise ConfigurationError(str(exc)) from exc
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(flush_interval, 0.5), self.recorder.flush_if_due, clock=steady)
+        if self._pending:
+            self.create_timer(0.5, self._discover, clock=steady)
+        self.get_logger().info(
+            f'recording {len(plan)} topics to {self.output_path}: '
+            + ', '.join(sorted(plan))
+            + (f' (type from the graph, once published: {", ".join(sorted(self._pending))})'
+               if self._pending else ''))
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        cls = message_class(type_name)
+        self.recorder.add_topic(topic, type_name)
+        qos = LATCHED_QOS if topic in self._latched else DATA_QOS
+        recorder, clock = self.recorder, self.get_clock()
+        logger = self.get_logger()
+
+        def on_message(data: bytes, topic=topic):
+            now = clock.now().nanoseconds
+            recorder.write(topic, data, now, now)
+
+        def on_incompatible(info, topic=topic):
+            logger.warning(f'{topic}: a publisher offers QoS incompatible with the recorder\'s '
+                           f'(reliable): its messages are NOT recorded '
+                           f'(last policy kind {info.last_policy_kind})')
+
+        self._subscriptions_by_topic[topic] = self.create_subscription(
+            cls, topic, on_message, qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible))
+
+    def _discover(self) -> None:
+        if not self._pending:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name not in self._pending or not types:
+                continue
+            if len(types) > 1:
+                self.get_logger().warning(f'{name}: several types on the graph {types}; '
+                                          f'recording {types[0]}')
+            try:
+                self._subscribe(name, types[0])
+                self.get_logger().info(f'{name}: recording as {types[0]}')
+            except (ConfigurationError, RecordingError) as exc:
+                self.get_logger().error(f'{name}: cannot record: {exc}')
+            self._pending.discard(name)
+
+    def close(self) -> dict[str, int]:
+        """Close the MCAP file (idempotent); returns messages written per topic."""
+        counts = self.recorder.counts
+        self.recorder.close()
+        return counts
+
+
+def _make_executor(kind: str, logger):
+    """rclpy's EventsExecutor (C++ dispatch: about 4x less CPU per message than the
+    SingleThreadedExecutor, which cannot keep up with ~10 topics at 1 kHz), else the
+    SingleThreadedExecutor."""
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except (ImportError, AttributeError) as exc:
+            logger.warning(f'EventsExecutor unavailable ({exc}); using SingleThreadedExecutor')
+    return SingleThreadedExecutor()
+
+
+def main(argv=None) -> int:
+    args = sys.argv if argv is None else argv
+    # rclpy's signal handlers are not installed: ours only set a flag, so a signal can never
+    # interrupt a write in the middle (see the module docstring).
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:   # rclpy raises RCLError for unparsable --ros-args
+        print(f'recorder: refusing to start: bad ROS arguments: {exc}', file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    received: list[str] = []
+
+    def on_signal(signum, _frame):
+        received.append(signal.Signals(signum).name)
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        try:
+            node = RecorderNode()
+        except ConfigurationError as exc:
+            rclpy.logging.get_logger('recorder').error(f'refusing to start: {exc}')
+            return 2
+        except OSError as exc:
+            rclpy.logging.get_logger('recorder').error(f'cannot record: {exc}')
+            return 1
+        executor = _make_executor(node.executor_kind, node.get_logger())
+        executor.add_node(node)
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception as exc:    # e.g. OSError: disk full; the file is still closed below
+            node.get_logger().error(f'recording to {node.output_path} failed: '
+                                    f'{type(exc).__name__}: {exc}')
+            code = 1
+        try:
+            executor.remove_node(node)
+        except Exception:
+            pass
+    finally:
+        if node is not None:
+            counts = node.close()
+            total = sum(counts.values())
+            why = f' ({received[0]})' if received else ''
+            node.get_logger().info(
+                f'stopped{why}; closed {node.output_path}: {total} messages'
+                + ''.join(f'\n  {topic}: {n}' for topic, n in sorted(counts.items())))
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""The installed recorder node for real: SIGINT, SIGTERM and SIGKILL while recording.
+
+Every process runs in its own ROS domain (40 + pid % 50) with localhost-only discovery and is
+killed in the fixture teardown (SIGINT, then SIGKILL after a timeout), also on failure.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from shoulder_sim.recording import read_recording, topic_arrays
+
+pytestmark = pytest.mark.integration
+
+N_MESSAGES = 25
+
+PUBLISHER = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    n = int(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node('test_publisher')
+    pub = node.create_publisher(JointState, '/shoulder/actuator_states',
+                                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    deadline = time.monotonic() + 20.0
+    while pub.get_subscription_count() == 0:
+        if time.monotonic() > deadline:
+            print('no subscriber', file=sys.stderr)
+            sys.exit(3)
+        time.sleep(0.05)
+    time.sleep(0.3)    # let the match settle on both sides
+    for i in range(n):
+        m = JointState()
+        m.header.stamp.sec = 100 + i
+        m.name = ['actuator_1', 'actuator_2', 'actuator_3', 'actuator_4']
+        m.position = [0.4 + 0.001 * i, 0.5, 0.6, 0.7]
+        m.effort = [float(i), 0.0, 0.0, 0.0]
+        pub.publish(m)
+        time.sleep(0.005)
+    if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10)):
+        print('not acknowledged', file=sys.stderr)
+        sys.exit(4)
+    print('published', n)
+    node.destroy_node()
+    rclpy.shutdown()
+''')
+
+
+def _executable():
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        path = os.path.join(get_package_prefix('shoulder_sim'), 'lib', 'shoulder_sim',
+                            'recorder')
+    except PackageNotFoundError:
+        pytest.skip('shoulder_sim is not installed (build and source the workspace)')
+    if not os.access(path, os.X_OK):
+        pytest.skip(f'{path} missing: build the workspace')
+    return path
+
+
+@pytest.fixture
+def ros_env():
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(40 + os.getpid() % 50)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    return env
+
+
+@pytest.fixture
+def processes():
+    """Start processes through this; all are stopped at teardown (SIGINT, then SIGKILL)."""
+    started: list[subprocess.Popen] = []
+
+    def start(cmd, env, **kw):
+        p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, **kw)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        if p.poll() is None:
+            try:
+                p.send_signal(signal.SIGINT)
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5)
+        if p.stdout is not None:
+            p.stdout.close()
+
+
+def _stop(proc, sig, timeout=15.0) -> tuple[int, str]:
+    proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate(timeout=5)
+        pytest.fail(f'the recorder did not stop within {timeout} s after {sig.name}:\n{out}')
+    return proc.returncode, out
+
+
+def _record(tmp_path, processes, ros_env, extra=()):
+    path = str(tmp_path / 'rec' / 'recording.mcap')
+    rec = processes([_executable(), '--ros-args', '-r', '__ns:=/shoulder',
+                     '-p', f'output_path:={path}', *extra], ros_env)
+    pub = processes([sys.executable, '-c', PUBLISHER, str(N_MESSAGES)], ros_env)
+    try:
+        out, _ = pub.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail('the publisher did not finish within 60 s')
+    assert pub.returncode == 0, f'publisher failed:\n{out}'
+    assert rec.poll() is None, 'the recorder exited early'
+    return rec, path
+
+
+def _check_recording(path, truncated):
+    got = read_recording(path)
+    assert got.truncated is truncated
+    msgs = got['/shoulder/actuator_states']
+    assert [m.header.stamp.sec for _, m in msgs] == [100 + i for i in range(N_MESSAGES)]
+    assert got.schemas['/shoulder/actuator_states'] == 'sensor_msgs/msg/JointState'
+    # the default topic list, resolved in the namespace
+    assert {'/shoulder/platform_state', '/shoulder/sim/true_state', '/clock',
+            '/diagnostics', '/shoulder/reference'} <= set(got)
+    arrays = topic_arrays(got)
+    assert arrays['actuator_states']['position'].shape == (N_MESSAGES, 4)
+    assert all(lt > 0 for lt, _ in msgs)     # wall clock here (no use_sim_time)
+    return got
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_recorder_closes_the_file_on_signal(tmp_path, processes, ros_env, sig):
+    rec, path = _record(tmp_path, processes, ros_env)
+    code, out = _stop(rec, sig)
+    assert code == 0, out
+    assert f'stopped ({sig.name})' in out, out
+    assert f'/shoulder/actuator_states: {N_MESSAGES}' in out, out
+    assert 'recording 11 topics to' in out
+    _check_recording(path, truncated=False)
+
+
+def test_recorder_sigkill_keeps_the_flushed_messages(tmp_path, processes, ros_env):
+    rec, path = _record(tmp_path, processes, ros_env, ('-p', 'flush_interval:=0.2'))
+    time.sleep(1.5)                  # > flush_interval: the wall-clock timer flushed the chunk
+    rec.kill()
+    rec.communicate(timeout=10)
+    assert rec.returncode == -signal.SIGKILL
+    _check_recording(path, truncated=True)
+
+
+def test_recorder_refuses_an_empty_output_path(processes, ros_env):
+    rec = processes([_executable(), '--ros-args', '-r', '__ns:=/shoulder'], ros_env)
+    try:
+        out, _ = rec.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        pytest.fail('the recorder did not exit without output_path')
+    assert rec.returncode == 2
+    assert 'output_path' in out and 'required' in out

@@ -260,5 +260,49 @@ def test_bringup_refuses_a_bad_scenario(tmp_path):
     assert 'impedance.stiffnes' in r.stderr, r.stderr
 
 
+CONTRACT_TOPICS = ['/shoulder/actuator_states', '/shoulder/actuator_commands',
+                   '/shoulder/platform_state', '/shoulder/platform_pose', '/shoulder/reference',
+                   '/shoulder/external_torque', '/shoulder/impedance_error',
+                   '/shoulder/impedance_residual', '/shoulder/sim/true_state', '/clock',
+                   '/diagnostics']
+
+
+def test_shortened_contact_release_end_to_end(procs, tmp_path):
+    """bringup -> recording -> report: every figure of merit passes (noise-free)."""
+    import json
+
+    from mcap.reader import make_reader
+    sc = write_scenario(tmp_path / 'short_contact.yaml', duration=4.0,
+                        waypoints=[(0.0, (0, 0, 0)), (0.5, (0.15, -0.1, 0.1))],
+                        pulses=[(1.0, 2.5, (20.0, 10.0, 10.0))])
+    out = tmp_path / 'out'
+    dom = domain_id()
+    p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', str(sc),
+                                '--output-dir', str(out), '--domain-id', str(dom)], ros_env(dom))
+    p.wait(timeout=300)
+    log = procs.log('bringup')
+    assert p.returncode == 0, log[-4000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['tolerance_set'] == 'noise_free'
+    failed = [c for c in summary['checks'] if not c['passed']]
+    assert summary['all_passed'] and not failed, failed
+    names = {c['name'] if 'name' in c else c['quantity'] for c in summary['checks']}
+    assert any('natural_frequency' in n for n in names) and any('damping_ratio' in n for n in names)
+    for f in ('tracking', 'tracking_error', 'impedance_residual', 'external_torque'):
+        png = out / 'figures' / f'{f}.png'
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    with open(out / 'recording.mcap', 'rb') as f:
+        summ = make_reader(f).get_summary()
+    topics = {ch.topic: ch for ch in summ.channels.values()}
+    assert set(CONTRACT_TOPICS) <= set(topics), sorted(topics)
+    assert all(ch.message_encoding == 'cdr' for ch in topics.values())
+    assert all(s.encoding == 'ros2msg' for s in summ.schemas.values())
+    counts = summ.statistics.channel_message_counts
+    by_topic = {topics_ch.topic: counts.get(cid, 0) for cid, topics_ch in summ.channels.items()}
+    for t in ('/shoulder/actuator_states', '/shoulder/platform_state',
+              '/shoulder/actuator_commands', '/shoulder/sim/true_state'):
+        assert by_topic[t] >= 4000, by_topic
+
+
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))

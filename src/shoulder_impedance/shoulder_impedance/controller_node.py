@@ -98,9 +98,11 @@ class ImpedanceControllerNode(Node):
         self.pub_err = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
         self.pub_res = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_RESIDUAL, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, ri.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
-        self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)
+        # torque and forces first: an executor that serves subscriptions in creation order then
+        # takes the inputs of sample k before the state of sample k
         self.create_subscription(WrenchStamped, ri.EXTERNAL_TORQUE, self.on_torque, ri.LOOP_QOS)
+        self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)
+        self.create_subscription(JointState, ri.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
         self.create_subscription(JointTrajectory, ri.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
 
         self.trajectory: CubicTrajectory | None = None

@@ -129,16 +129,19 @@ def run_node(node_factory, argv=None):
     import sys
 
     import signal
+    import threading
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-    # Our own SIGINT/SIGTERM handlers shut the context down: rclpy's handler only wakes the
-    # wait-set executors, and the EventsExecutor returns from spin() on context shutdown.
+    # Our own SIGINT/SIGTERM handlers only set a flag that the spin loop checks: rclpy's handler
+    # only wakes the wait-set executors, and shutting the context down from inside a signal
+    # handler can deadlock on the context's lock or pull it away under a running callback.
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
 
     def on_signal(signum, _frame):
-        rclpy.try_shutdown()
+        stop.set()
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = None
@@ -160,8 +163,8 @@ def run_node(node_factory, argv=None):
             node.get_logger().fatal(f'executor must be events or single_threaded, got {kind!r}')
             raise SystemExit(2)
         executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:

@@ -8,13 +8,8 @@ cd "$ROOT"
 
 bash scripts/setup.sh
 
-# install/setup.bash reads unset variables (COLCON_TRACE, ...): no `set -u`.
-set +u
 # shellcheck disable=SC1091
-source install/setup.bash
-# It puts only this workspace on AMENT_PREFIX_PATH; add the venv, which holds
-# the ROS wheels' ament index (sensor_msgs, rclpy, ...), as the underlay.
-export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$ROOT/.venv"
+source scripts/env.sh
 
 BRINGUP=install/shoulder_sim/lib/shoulder_sim/bringup
 cmd=("$BRINGUP" --scenario contact_release --output-dir out/contact_release "$@")

@@ -1,4 +1,6 @@
-# Sourced by demo.sh and test.sh (after setup.sh): the built workspace's environment.
+# Sourced by demo.sh and test.sh (after setup.sh), or by hand (`source scripts/env.sh`):
+# the built workspace's environment.
+ROOT="${ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}"
 # install/setup.bash reads unset variables (COLCON_TRACE, ...): no `set -u` around it.
 set +u
 # shellcheck disable=SC1091

@@ -163,7 +163,7 @@ def parse_args(argv):
 class Monitor:
     """bringup's own rclpy node: graph checks, the reference, start, progress."""
 
-    def __init__(self, use_sim_time: bool):
+    def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
@@ -295,7 +295,7 @@ def run(argv=None) -> int:
         for c in children:
             c.start(env)
             print(f'bringup: started {c.name} (pid {c.proc.pid}), log {c.log_path}', flush=True)
-        monitor = Monitor(use_sim_time=False)
+        monitor = Monitor()   # wall time: it only watches and starts
         ri = monitor.ri
         rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
         expect = {ri.ACTUATOR_STATES: (1, 2 + rec), ri.PLATFORM_STATE: (1, 1 + rec),

@@ -239,13 +239,51 @@ class ShoulderKinematics:
         self._check_workspace(th, 'forward kinematics')
         return np.array(th)
 
-    def forward(self, lengths, *, refine: bool = True, max_iterations: int = 3,
-                tolerance: float = 1e-11) -> FKResult:
+    def _normal_equations(self, tx: float, ty: float, tz: float, ls):
+        """J^T J, -J^T r and the rows (J_i, r_i) at theta, r_i = l_i(theta) - ls_i (fused)."""
+        cx, sx = math.cos(tx), math.sin(tx)
+        cy, sy = math.cos(ty), math.sin(ty)
+        cz, sz = math.cos(tz), math.sin(tz)
+        r01, r11, r21 = cz * sy * sx - sz * cx, sz * sy * sx + cz * cx, cy * sx
+        r02, r12, r22 = cz * sy * cx + sz * sx, sz * sy * cx - cz * sx, cy * cx
+        e0, e1, e2 = cz * cy, sz * cy, -sy
+        a11 = a12 = a13 = a22 = a23 = a33 = g1 = g2 = g3 = 0.0
+        rows = []
+        for ((ax, ay), (uy, uz)), lm in zip(self._au, ls):
+            bx = r01 * uy + r02 * uz
+            by = r11 * uy + r12 * uz
+            bz = r21 * uy + r22 * uz
+            lx, ly = bx - ax, by - ay
+            li = math.sqrt(lx * lx + ly * ly + bz * bz)
+            inv = 1.0 / li
+            wx = ay * bz * inv
+            wy = -ax * bz * inv
+            wz = (ax * by - ay * bx) * inv
+            j1 = wx * e0 + wy * e1 + wz * e2
+            j2 = cz * wy - sz * wx
+            ri = li - lm
+            a11 += j1 * j1
+            a12 += j1 * j2
+            a13 += j1 * wz
+            a22 += j2 * j2
+            a23 += j2 * wz
+            a33 += wz * wz
+            g1 -= j1 * ri
+            g2 -= j2 * ri
+            g3 -= wz * ri
+            rows.append((j1, j2, wz, ri))
+        return a11, a12, a13, a22, a23, a33, g1, g2, g3, rows
+
+    def forward(self, lengths, *, refine: bool = True, max_iterations: int = 5,
+                step_tolerance: float = 1e-8) -> FKResult:
         """Orientation from four lengths: closed form, then Gauss-Newton over all four lengths.
 
-        The closed form is exact for consistent lengths, so noise-free input converges in one
-        step; with 10 um sensor noise two steps reach the least-squares optimum to ~1e-12 rad.
-        Iteration stops when the step's 1-norm is below ``tolerance`` [rad].
+        The closed form is exact for consistent lengths, so noise-free input stops after one
+        (vanishing) step. Iteration stops after a step whose 1-norm is below ``step_tolerance``
+        [rad]: near the optimum Gauss-Newton contracts by about 1e-3 per step at sensor-noise
+        residuals, so the result is then within ~1e-11 rad of the least-squares optimum (two or
+        three steps with 10 um noise). The residual at the final point is taken from the
+        linearisation r + J d, whose error is O(|d|^2) (< 1e-13 m).
 
         Raises InvalidLengthsError (NaN, inf, non-positive), UnreachableLengthsError (no
         orientation fits, or the fit leaves an RMS mismatch above max_residual) or
@@ -255,27 +293,16 @@ class ShoulderKinematics:
         tx, ty, tz = self._closed_form(*ls)
         it = 0
         while True:
-            lf, _, jt = self._jacobians(tx, ty, tz)
-            r = [lf[i] - ls[i] for i in range(4)]
+            a11, a12, a13, a22, a23, a33, g1, g2, g3, rows = self._normal_equations(tx, ty, tz, ls)
             if not refine or it >= max_iterations:
+                ss = sum(r[3] * r[3] for r in rows)
                 break
-            # normal equations (J^T J) d = -J^T r, 3x3 solved by Cramer's rule
-            a11 = a12 = a13 = a22 = a23 = a33 = g1 = g2 = g3 = 0.0
-            for (j1, j2, j3), ri in zip(jt, r):
-                a11 += j1 * j1
-                a12 += j1 * j2
-                a13 += j1 * j3
-                a22 += j2 * j2
-                a23 += j2 * j3
-                a33 += j3 * j3
-                g1 -= j1 * ri
-                g2 -= j2 * ri
-                g3 -= j3 * ri
+            # (J^T J) d = -J^T r, 3x3 solved by cofactors
             c11 = a22 * a33 - a23 * a23
             c12 = a13 * a23 - a12 * a33
             c13 = a12 * a23 - a13 * a22
             det = a11 * c11 + a12 * c12 + a13 * c13
-            if det <= 0.0:
+            if not det > 0.0:
                 raise UnreachableLengthsError('forward kinematics: singular Jacobian')
             c22 = a11 * a33 - a13 * a13
             c23 = a12 * a13 - a11 * a23
@@ -287,11 +314,13 @@ class ShoulderKinematics:
             ty += d2
             tz += d3
             it += 1
-            if abs(d1) + abs(d2) + abs(d3) < tolerance:
-                lf = self._jacobians(tx, ty, tz)[0]
-                r = [lf[i] - ls[i] for i in range(4)]
+            if abs(d1) + abs(d2) + abs(d3) < step_tolerance:
+                ss = 0.0
+                for j1, j2, j3, ri in rows:
+                    rn = ri + j1 * d1 + j2 * d2 + j3 * d3
+                    ss += rn * rn
                 break
-        residual = math.sqrt(0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]))
+        residual = math.sqrt(0.25 * ss)
         if residual > self.max_residual:
             raise UnreachableLengthsError(
                 f'lengths ({ls[0]:.6g}, {ls[1]:.6g}, {ls[2]:.6g}, {ls[3]:.6g}) m are inconsistent: '

@@ -240,7 +240,12 @@ class ShoulderKinematics:
         return np.array(th)
 
     def _normal_equations(self, tx: float, ty: float, tz: float, ls):
-        """J^T J, -J^T r and the rows (J_i, r_i) at theta, r_i = l_i(theta) - ls_i (fused)."""
+        """J^T J, -J^T r and the rows (J_i, r_i) at theta, r_i = l_i(theta) - ls_i.
+
+        The limb loop is _jacobians' fused with the normal-equation sums: FK's hot path, a
+        third faster than calling _jacobians and summing its lists (the FK tests cover this
+        copy, the Jacobian tests the other).
+        """
         cx, sx = math.cos(tx), math.sin(tx)
         cy, sy = math.cos(ty), math.sin(ty)
         cz, sz = math.cos(tz), math.sin(tz)

@@ -86,7 +86,7 @@ class ImpedanceControllerNode(Node):
             else:
                 target = design_gains(hz_to_rad_s(wn_hz), zeta, m_d)
         except GainError as exc:
-            raise SystemExit(self._fatal(f'invalid target impedance: {exc}'))
+            raise ri.fatal(self, f'invalid target impedance: {exc}')
         self.target = target
         self.dynamics = ShoulderDynamics(self.params)
         self.law = ImpedanceLaw(self.dynamics, target,
@@ -125,10 +125,6 @@ class ImpedanceControllerNode(Node):
             f'{np.round(np.diag(target.stiffness), 3).tolist()} N m/rad, force-lag compensation '
             f'{"on" if self.lag_comp_on else "off"}; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(ri.REFERENCE)}')
-
-    def _fatal(self, why: str) -> int:
-        self.get_logger().fatal(why)
-        return 2
 
     # ------------------------------------------------------------------ inputs
     def _count_reject(self, key: str, why: str):

@@ -119,6 +119,12 @@ def declare(node, name: str, default, description: str, *, float_range_=None, in
     return node.declare_parameter(name, default, d).value
 
 
+def fatal(node, why: str) -> SystemExit:
+    """Log why a node cannot run; raise the result: run_node exits with code 2."""
+    node.get_logger().fatal(why)
+    return SystemExit(2)
+
+
 def load_description(params_file: str):
     from shoulder_description import load_parameters
     return load_parameters(params_file or None)

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.rotation import base_from_generalized_torque
 from shoulder_sim.plant import PlantSimulator, hold_force
-from shoulder_sim.scenario import TorquePulse
+from shoulder_sim.scenario import TorquePulse, pulses_torque
 
 
 class PlantNode(Node):
@@ -65,11 +65,11 @@ class PlantNode(Node):
         p_tau = d(self, 'torque_pulse_torque', [0.0], '3 generalized torques [N m] per pulse')
         p_rise = d(self, 'torque_pulse_rise_time', [0.0], 'rise/fall time per pulse [s]')
         if self.mode not in ('lockstep', 'realtime'):
-            raise SystemExit(self._fatal(f'mode must be lockstep or realtime, got {self.mode!r}'))
+            raise ri.fatal(self, f'mode must be lockstep or realtime, got {self.mode!r}')
         self.pulses = self._pulses(p_start, p_end, p_tau, p_rise)
         self.params = ri.load_description(params_file)
         if len(theta0) != 3:
-            raise SystemExit(self._fatal('initial_theta must have 3 values'))
+            raise ri.fatal(self, 'initial_theta must have 3 values')
         self.sim = PlantSimulator(self.params, substeps=substeps, actuator_dynamics=act,
                                   noise=noise, seed=seed, theta0=theta0)
         self.sim.forces = hold_force(self.params, theta0)
@@ -88,6 +88,7 @@ class PlantNode(Node):
         self.latencies: list[float] = []
         self.wall_start = None
         self.tau_gen = np.zeros(3)
+        self.step_timer = None       # realtime mode: the wall-clock stepping timer
 
         self.pub_clock = self.create_publisher(Clock, ri.CLOCK, ri.PUBLISH_QOS)
         self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.PUBLISH_QOS)
@@ -99,31 +100,25 @@ class PlantNode(Node):
         self.create_service(Trigger, ri.START_SERVICE, self.on_start)
         self.create_timer(0.02 if self.mode == 'lockstep' else 0.5, self.watchdog)
         self.create_timer(1.0, self.publish_diagnostics)
-        if self.mode == 'realtime':
-            self.step_timer = None
         self.get_logger().info(
             f'plant: mode {self.mode}, {self.rate:g} Hz, {substeps} RK4 substeps, actuator '
             f'dynamics {"on" if act else "off"}, sensor noise {"on (seed %d)" % seed if noise else "off"}, '
             f'{len(self.pulses)} torque pulse(s), duration '
             f'{self.duration:g} s; {"waiting for a command publisher" if self.autostart else "waiting for sim/start"}')
 
-    def _fatal(self, why: str) -> int:
-        self.get_logger().fatal(why)
-        return 2
-
     def _pulses(self, start, end, tau, rise):
         if list(tau) == [0.0] and list(start) == [0.0]:
             return []
         n = len(start)
         if len(end) != n or len(tau) != 3 * n or len(rise) not in (1, n):
-            raise SystemExit(self._fatal(
+            raise ri.fatal(self, (
                 f'torque pulses: {n} starts need {n} ends, {3 * n} torques and 1 or {n} rise '
                 f'times (got {len(end)}, {len(tau)}, {len(rise)})'))
         out = []
         for i in range(n):
             r = rise[i] if len(rise) == n else rise[0]
             if not end[i] > start[i] or r < 0.0:
-                raise SystemExit(self._fatal(f'torque pulse {i}: needs end > start and rise >= 0'))
+                raise ri.fatal(self, f'torque pulse {i}: needs end > start and rise >= 0')
             out.append(TorquePulse(float(start[i]), float(end[i]),
                                    tuple(float(x) for x in tau[3 * i:3 * i + 3]), float(r)))
         return out
@@ -146,14 +141,6 @@ class PlantNode(Node):
             self.step_timer = self.create_timer(self.dt, self.realtime_tick)
 
     # ------------------------------------------------------------------ sample publishing
-    def external_torque(self, t: float) -> np.ndarray:
-        x = np.zeros(3)
-        for p in self.pulses:
-            f = p.factor(t)
-            if f:
-                x += f * np.array(p.torque)
-        return x
-
     def publish_sample(self):
         t = self.k * self.dt
         stamp = ri.sec_to_stamp(t, type(Clock().clock))
@@ -161,7 +148,7 @@ class PlantNode(Node):
         clk.clock = stamp
         self.pub_clock.publish(clk)
         # the scenario's torque is sampled at the control rate and held over the period
-        self.tau_gen = self.external_torque(t)
+        self.tau_gen = np.array(pulses_torque(self.pulses, t))
         w = WrenchStamped()
         w.header.stamp = stamp
         w.header.frame_id = ri.BASE_FRAME
@@ -202,7 +189,7 @@ class PlantNode(Node):
             self.finished = True
             self.get_logger().info(f'simulation finished at t = {self.k * self.dt:.3f} s '
                                    f'({self.counts["steps"]} steps)')
-            if self.mode == 'realtime' and self.step_timer is not None:
+            if self.step_timer is not None:
                 self.step_timer.cancel()
             self.publish_sample()     # the final state
             self.publish_diagnostics()

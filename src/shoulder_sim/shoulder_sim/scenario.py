@@ -66,14 +66,19 @@ class Scenario:
 
     def external_torque(self, t: float) -> tuple[float, float, float]:
         """Generalized external torque at time t (sum of the active pulses) [N m]."""
-        x = y = z = 0.0
-        for p in self.pulses:
-            f = p.factor(t)
-            if f:
-                x += f * p.torque[0]
-                y += f * p.torque[1]
-                z += f * p.torque[2]
-        return (x, y, z)
+        return pulses_torque(self.pulses, t)
+
+
+def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
+    """Sum of the torque pulses acting at time t (generalized, N m)."""
+    x = y = z = 0.0
+    for p in pulses:
+        f = p.factor(t)
+        if f:
+            x += f * p.torque[0]
+            y += f * p.torque[1]
+            z += f * p.torque[2]
+    return (x, y, z)
 
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',

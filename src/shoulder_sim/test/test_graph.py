@@ -16,32 +16,17 @@ import numpy as np
 import pytest
 import yaml
 
-from shoulder_description import load_parameters
 from shoulder_impedance.gains import design_gains, hz_to_rad_s
 from shoulder_kinematics.rotation import generalized_from_base_torque
 from shoulder_sim.recording import read_recording, topic_arrays
 
 pytestmark = pytest.mark.integration
 
-_counter = [0]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import rosgraph_helpers as rg  # noqa: E402  (shared domain allocation, env, executable paths)
 
-
-def domain_id() -> int:
-    _counter[0] += 1
-    return 100 + (os.getpid() * 7 + _counter[0] * 13) % 90
-
-
-def exe(pkg: str, name: str) -> str:
-    from ament_index_python.packages import get_package_prefix
-    return os.path.join(get_package_prefix(pkg), 'lib', pkg, name)
-
-
-def ros_env(dom: int) -> dict:
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(dom)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
+exe = rg.executable_path
+ros_env = rg.ros_env
 
 
 class Procs:
@@ -50,6 +35,13 @@ class Procs:
     def __init__(self, tmp: Path):
         self.tmp = tmp
         self.items: list[tuple[str, subprocess.Popen, Path]] = []
+        self._domain_locks = []
+
+    def domain(self) -> int:
+        """A ROS_DOMAIN_ID reserved (flock) for this test until kill_all."""
+        dom, lock = rg.allocate_domain_id()
+        self._domain_locks.append(lock)
+        return dom
 
     def start(self, name, argv, env):
         log = self.tmp / f'{name}.log'
@@ -81,6 +73,8 @@ class Procs:
             except (ProcessLookupError, PermissionError):
                 pass
             p.wait()
+        for lock in self._domain_locks:
+            lock.close()
 
 
 @pytest.fixture
@@ -109,7 +103,7 @@ def write_scenario(path: Path, *, duration, waypoints, pulses, noise=False):
 
 def run_bringup(procs, tmp_path, scenario: Path, *extra, timeout=240.0):
     out = tmp_path / 'out'
-    dom = domain_id()
+    dom = procs.domain()
     p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', str(scenario),
                                 '--output-dir', str(out), '--domain-id', str(dom),
                                 '--no-report', *extra], ros_env(dom))
@@ -160,7 +154,7 @@ def test_free_motion_and_constant_torque_through_bringup(procs, tmp_path):
 
 def test_hardware_swap_no_plant(procs, tmp_path):
     """Estimator + controller via bringup --no-plant against a plant started separately."""
-    dom = domain_id()
+    dom = procs.domain()
     env = ros_env(dom)
     sc = write_scenario(tmp_path / 'swap.yaml', duration=100.0,
                         waypoints=[(0.0, (0, 0, 0)), (1.0, (0.1, 0.05, -0.1))], pulses=[])
@@ -214,7 +208,7 @@ def test_bringup_names_a_dead_child(procs, tmp_path):
     bad = tmp_path / 'bad_params.yaml'
     bad.write_text(yaml.safe_dump({'/shoulder/impedance_controller': {'ros__parameters': {
         'params_file': str(tmp_path / 'does_not_exist.yaml')}}}))
-    dom = domain_id()
+    dom = procs.domain()
     p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', 'free_motion',
                                 '--duration', '1', '--output-dir', str(tmp_path / 'o'),
                                 '--domain-id', str(dom), '--params-file', str(bad)], ros_env(dom))
@@ -228,7 +222,7 @@ def test_bringup_names_a_dead_child(procs, tmp_path):
 
 
 def test_bringup_sigterm_stops_everything(procs, tmp_path):
-    dom = domain_id()
+    dom = procs.domain()
     p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', 'free_motion',
                                 '--output-dir', str(tmp_path / 'o'), '--domain-id', str(dom),
                                 '--no-report'], ros_env(dom))
@@ -250,12 +244,12 @@ def test_bringup_sigterm_stops_everything(procs, tmp_path):
     assert rec.counts()
 
 
-def test_bringup_refuses_a_bad_scenario(tmp_path):
+def test_bringup_refuses_a_bad_scenario(procs, tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('name: x\nduration: 1\nreference: {waypoints: [{time: 0, position: [0,0,0]}]}\n'
                    'impedance: {natural_frequency_hz: 4, damping_ratio: 0.5, stiffnes: 3}\n')
     r = subprocess.run([exe('shoulder_sim', 'bringup'), '--scenario', str(bad)],
-                       capture_output=True, text=True, timeout=60, env=ros_env(domain_id()))
+                       capture_output=True, text=True, timeout=60, env=ros_env(procs.domain()))
     assert r.returncode == 2
     assert 'impedance.stiffnes' in r.stderr, r.stderr
 
@@ -276,7 +270,7 @@ def test_shortened_contact_release_end_to_end(procs, tmp_path):
                         waypoints=[(0.0, (0, 0, 0)), (0.5, (0.15, -0.1, 0.1))],
                         pulses=[(1.0, 2.5, (20.0, 10.0, 10.0))])
     out = tmp_path / 'out'
-    dom = domain_id()
+    dom = procs.domain()
     p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', str(sc),
                                 '--output-dir', str(out), '--domain-id', str(dom)], ros_env(dom))
     p.wait(timeout=300)

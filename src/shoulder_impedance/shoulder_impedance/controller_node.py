@@ -22,6 +22,7 @@ from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensat
 from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
 from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
 from shoulder_impedance.trajectory import CubicTrajectory, TrajectoryError
+from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.dynamics import ShoulderDynamics
 from shoulder_kinematics.rotation import generalized_from_base_torque
@@ -30,17 +31,17 @@ from shoulder_kinematics.rotation import generalized_from_base_torque
 def trajectory_from_msg(msg: JointTrajectory, start: float, current, angle_limits) -> CubicTrajectory:
     """A CubicTrajectory in absolute time from a JointTrajectory; raises TrajectoryError."""
     names = list(msg.joint_names)
-    if sorted(names) != sorted(ri.JOINT_NAMES) or len(names) != 3:
-        raise TrajectoryError(f'joint_names must be {list(ri.JOINT_NAMES)} (any order), got {names}')
+    if sorted(names) != sorted(contract.JOINT_NAMES) or len(names) != 3:
+        raise TrajectoryError(f'joint_names must be {list(contract.JOINT_NAMES)} (any order), got {names}')
     if not msg.points:
         raise TrajectoryError('no points')
     times, pos, vel = [], [], []
     for i, p in enumerate(msg.points):
         try:
-            q = ri.ordered_values(names, p.positions, ri.JOINT_NAMES, f'points[{i}].positions')
-            v = (ri.ordered_values(names, p.velocities, ri.JOINT_NAMES, f'points[{i}].velocities')
+            q = contract.ordered_values(names, p.positions, contract.JOINT_NAMES, f'points[{i}].positions')
+            v = (contract.ordered_values(names, p.velocities, contract.JOINT_NAMES, f'points[{i}].velocities')
                  if len(p.velocities) else [0.0, 0.0, 0.0])
-        except ri.MessageError as exc:
+        except contract.MessageError as exc:
             raise TrajectoryError(str(exc)) from exc
         times.append(start + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9)
         pos.append(q)
@@ -94,16 +95,16 @@ class ImpedanceControllerNode(Node):
         self.lag = ForceLagCompensation(self.params.force_time_constant, self.params.force_limits)
         self.residual = ResidualMonitor(target, residual_cutoff)
 
-        self.pub_cmd = self.create_publisher(JointState, ri.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
-        self.pub_err = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
-        self.pub_res = self.create_publisher(Vector3Stamped, ri.IMPEDANCE_RESIDUAL, ri.PUBLISH_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
+        self.pub_cmd = self.create_publisher(JointState, contract.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
+        self.pub_err = self.create_publisher(Vector3Stamped, contract.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
+        self.pub_res = self.create_publisher(Vector3Stamped, contract.IMPEDANCE_RESIDUAL, ri.PUBLISH_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         # torque and forces first: an executor that serves subscriptions in creation order then
         # takes the inputs of sample k before the state of sample k
-        self.create_subscription(WrenchStamped, ri.EXTERNAL_TORQUE, self.on_torque, ri.LOOP_QOS)
-        self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)
-        self.create_subscription(JointState, ri.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
-        self.create_subscription(JointTrajectory, ri.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
+        self.create_subscription(WrenchStamped, contract.EXTERNAL_TORQUE, self.on_torque, ri.LOOP_QOS)
+        self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)
+        self.create_subscription(JointState, contract.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
+        self.create_subscription(JointTrajectory, contract.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
 
         self.trajectory: CubicTrajectory | None = None
         self.hold: np.ndarray | None = None
@@ -124,7 +125,7 @@ class ImpedanceControllerNode(Node):
             f'{np.diag(target.inertia).tolist()} kg m^2, K_D diag '
             f'{np.round(np.diag(target.stiffness), 3).tolist()} N m/rad, force-lag compensation '
             f'{"on" if self.lag_comp_on else "off"}; holding the current orientation until a '
-            f'reference arrives on {self.resolve_topic_name(ri.REFERENCE)}')
+            f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
 
     # ------------------------------------------------------------------ inputs
     def _count_reject(self, key: str, why: str):
@@ -138,18 +139,18 @@ class ImpedanceControllerNode(Node):
         if not np.all(np.isfinite(v)):
             self._count_reject('rejected_torques', f'external_torque rejected: non-finite {v.tolist()}')
             return
-        self.torques[ri.stamp_to_ns(msg.header.stamp)] = v
+        self.torques[contract.stamp_to_ns(msg.header.stamp)] = v
         if len(self.torques) > 64:
             for k in sorted(self.torques)[:-32]:
                 del self.torques[k]
 
     def on_actuators(self, msg: JointState):
         try:
-            f = ri.ordered_values(msg.name, msg.effort, ri.ACTUATOR_NAMES, 'actuator_states.effort')
-        except ri.MessageError as exc:
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES, 'actuator_states.effort')
+        except contract.MessageError as exc:
             self._count_reject('rejected_actuator_states', f'actuator_states rejected: {exc}')
             return
-        self.forces[ri.stamp_to_ns(msg.header.stamp)] = np.array(f)
+        self.forces[contract.stamp_to_ns(msg.header.stamp)] = np.array(f)
         if len(self.forces) > 64:
             for k in sorted(self.forces)[:-32]:
                 del self.forces[k]
@@ -168,7 +169,7 @@ class ImpedanceControllerNode(Node):
         return self.hold if self.hold is not None else np.zeros(3)
 
     def _install_reference(self, msg: JointTrajectory, now: float):
-        stamp = ri.stamp_to_sec(msg.header.stamp)
+        stamp = contract.stamp_to_sec(msg.header.stamp)
         start = stamp if stamp > 0.0 else now
         try:
             self.trajectory = trajectory_from_msg(msg, start, self._current_desired(now),
@@ -190,15 +191,15 @@ class ImpedanceControllerNode(Node):
     # ------------------------------------------------------------------ the control step
     def on_state(self, msg: JointState):
         try:
-            theta = np.array(ri.ordered_values(msg.name, msg.position, ri.JOINT_NAMES,
+            theta = np.array(contract.ordered_values(msg.name, msg.position, contract.JOINT_NAMES,
                                                'platform_state.position'))
-            theta_dot = np.array(ri.ordered_values(msg.name, msg.velocity, ri.JOINT_NAMES,
+            theta_dot = np.array(contract.ordered_values(msg.name, msg.velocity, contract.JOINT_NAMES,
                                                    'platform_state.velocity'))
-        except ri.MessageError as exc:
+        except contract.MessageError as exc:
             self._count_reject('rejected_states', f'platform_state rejected: {exc}')
             return
-        t = ri.stamp_to_sec(msg.header.stamp)
-        t_ns = ri.stamp_to_ns(msg.header.stamp)
+        t = contract.stamp_to_sec(msg.header.stamp)
+        t_ns = contract.stamp_to_ns(msg.header.stamp)
         if self.last_t is not None and t <= self.last_t:
             self._count_reject('rejected_states', f'platform_state rejected: stamp {t:.6f} s does '
                                f'not follow {self.last_t:.6f} s')
@@ -234,7 +235,7 @@ class ImpedanceControllerNode(Node):
             self.counts['saturated'] += 1
         cmd = JointState()
         cmd.header.stamp = msg.header.stamp
-        cmd.name = list(ri.ACTUATOR_NAMES)
+        cmd.name = list(contract.ACTUATOR_NAMES)
         cmd.effort = [float(f) for f in forces]
         self.pub_cmd.publish(cmd)
 
@@ -244,7 +245,7 @@ class ImpedanceControllerNode(Node):
         for pub, v in ((self.pub_err, out.error), (self.pub_res, res)):
             m = Vector3Stamped()
             m.header.stamp = msg.header.stamp
-            m.header.frame_id = ri.BASE_FRAME
+            m.header.frame_id = contract.BASE_FRAME
             m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v)
             pub.publish(m)
 

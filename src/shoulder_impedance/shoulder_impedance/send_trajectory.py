@@ -13,6 +13,7 @@ import math
 import sys
 import time
 
+from shoulder_kinematics import contract
 from shoulder_kinematics.rotation import AXES
 
 
@@ -60,7 +61,7 @@ def main(argv=None):
     rclpy.init(args=['send_trajectory'] + ros_args)
     try:
         node = rclpy.create_node('send_trajectory', namespace=args.namespace)
-        pub = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.REFERENCE_QOS)
+        pub = node.create_publisher(JointTrajectory, contract.REFERENCE, ri.REFERENCE_QOS)
         deadline = time.monotonic() + args.wait
         while pub.get_subscription_count() == 0:
             if time.monotonic() > deadline:

@@ -33,6 +33,7 @@ from shoulder_impedance.distribution import ForceLagCompensation  # noqa: E402
 from shoulder_impedance.gains import design_gains, hz_to_rad_s  # noqa: E402
 from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor, impedance_residual  # noqa: E402
 from shoulder_impedance.trajectory import CubicTrajectory  # noqa: E402
+from shoulder_kinematics import contract  # noqa: E402
 from shoulder_kinematics import ros_interface as ri  # noqa: E402
 from shoulder_kinematics.dynamics import ShoulderDynamics  # noqa: E402
 from shoulder_kinematics.kinematics import ShoulderKinematics  # noqa: E402
@@ -99,20 +100,20 @@ class ControllerHarness:
         self.proc = graph.start('shoulder_impedance', 'impedance_controller', params)
         node = graph.init_ros()
         qos = rg.test_qos()
-        self.pub_ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.REFERENCE_QOS)
-        self.pub_torque = node.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, qos)
-        self.pub_act = node.create_publisher(JointState, ri.ACTUATOR_STATES, qos)
-        self.pub_state = node.create_publisher(JointState, ri.PLATFORM_STATE, qos)
-        self.cmds = rg.Collector(graph, JointState, ri.ACTUATOR_COMMANDS, qos)
-        self.errs = rg.Collector(graph, Vector3Stamped, ri.IMPEDANCE_ERROR, qos)
-        self.ress = rg.Collector(graph, Vector3Stamped, ri.IMPEDANCE_RESIDUAL, qos)
+        self.pub_ref = node.create_publisher(JointTrajectory, contract.REFERENCE, ri.REFERENCE_QOS)
+        self.pub_torque = node.create_publisher(WrenchStamped, contract.EXTERNAL_TORQUE, qos)
+        self.pub_act = node.create_publisher(JointState, contract.ACTUATOR_STATES, qos)
+        self.pub_state = node.create_publisher(JointState, contract.PLATFORM_STATE, qos)
+        self.cmds = rg.Collector(graph, JointState, contract.ACTUATOR_COMMANDS, qos)
+        self.errs = rg.Collector(graph, Vector3Stamped, contract.IMPEDANCE_ERROR, qos)
+        self.ress = rg.Collector(graph, Vector3Stamped, contract.IMPEDANCE_RESIDUAL, qos)
         self.diag = rg.DiagnosticsWatcher(graph)          # last: the discovery handshake
         rg.wait_for_diagnostics(graph, self.diag, STATUS)
         for pub in (self.pub_ref, self.pub_torque, self.pub_act, self.pub_state):
             graph.wait_for_subscribers(pub)
 
     # ------------------------------------------------------------------ messages
-    def send_reference(self, points, names=ri.JOINT_NAMES, stamp_ns: int = 0):
+    def send_reference(self, points, names=contract.JOINT_NAMES, stamp_ns: int = 0):
         from builtin_interfaces.msg import Duration
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         msg = JointTrajectory()
@@ -130,7 +131,7 @@ class ControllerHarness:
         from geometry_msgs.msg import WrenchStamped
         m = WrenchStamped()
         m.header.stamp = rg.make_stamp(ns)
-        m.header.frame_id = ri.BASE_FRAME
+        m.header.frame_id = contract.BASE_FRAME
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = (float(v) for v in tau_base)
         self.pub_torque.publish(m)
 
@@ -138,16 +139,16 @@ class ControllerHarness:
         from sensor_msgs.msg import JointState
         m = JointState()
         m.header.stamp = rg.make_stamp(ns)
-        m.name = list(ri.ACTUATOR_NAMES)
+        m.name = list(contract.ACTUATOR_NAMES)
         m.position = [float(x) for x in lengths]
         m.effort = [float(x) for x in forces]
         self.pub_act.publish(m)
 
-    def send_state(self, ns: int, theta, theta_dot, names=ri.JOINT_NAMES):
+    def send_state(self, ns: int, theta, theta_dot, names=contract.JOINT_NAMES):
         from sensor_msgs.msg import JointState
         m = JointState()
         m.header.stamp = rg.make_stamp(ns)
-        m.header.frame_id = ri.BASE_FRAME
+        m.header.frame_id = contract.BASE_FRAME
         m.name = list(names)
         m.position = [float(x) for x in theta]
         m.velocity = [float(x) for x in theta_dot]
@@ -195,8 +196,8 @@ def check_outputs(outputs, samples, expected):
         k = (s['ns'] - T0_NS) // DT_NS
         for m in (cmd, err, res):
             assert rg.stamp_ns(m.header.stamp) == s['ns']
-        assert list(cmd.name) == list(ri.ACTUATOR_NAMES)
-        assert err.header.frame_id == res.header.frame_id == ri.BASE_FRAME
+        assert list(cmd.name) == list(contract.ACTUATOR_NAMES)
+        assert err.header.frame_id == res.header.frame_id == contract.BASE_FRAME
         assert_close(cmd.effort, f, f'sample {k}: actuator_commands.effort')
         assert_close(vec(err), e, f'sample {k}: impedance_error')
         assert_close(vec(res), r, f'sample {k}: impedance_residual')
@@ -357,8 +358,8 @@ def test_hold_then_bad_references_and_states(ros_graph, params, model):
     bad_ns = []
     theta, theta_dot = state_at(30)
     for k, (th, thd, names) in enumerate([
-            (np.array([np.nan, 0.0, 0.0]), theta_dot, ri.JOINT_NAMES),
-            (theta, np.array([0.0, np.inf, 0.0]), ri.JOINT_NAMES),
+            (np.array([np.nan, 0.0, 0.0]), theta_dot, contract.JOINT_NAMES),
+            (theta, np.array([0.0, np.inf, 0.0]), contract.JOINT_NAMES),
             (theta, theta_dot, ('theta_x', 'theta_y', 'theta_w'))]):
         ns = T0_NS + (30 + k) * DT_NS
         h.send_state(ns, th, thd, names)

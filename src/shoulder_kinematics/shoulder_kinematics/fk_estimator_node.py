@@ -12,6 +12,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.estimator import EstimatorError, StateEstimator
 from shoulder_kinematics.kinematics import KinematicsError, ShoulderKinematics
@@ -33,10 +34,10 @@ class FkEstimatorNode(Node):
         self.params = ri.load_description(params_file)
         self.kin = ShoulderKinematics(self.params, max_residual=max_res)
         self.estimator = StateEstimator(self.kin, cutoff)
-        self.pub_state = self.create_publisher(JointState, ri.PLATFORM_STATE, ri.PUBLISH_QOS)
-        self.pub_pose = self.create_publisher(PoseStamped, ri.PLATFORM_POSE, ri.PUBLISH_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, ri.ACTUATOR_STATES, self.on_sample, ri.LOOP_QOS)
+        self.pub_state = self.create_publisher(JointState, contract.PLATFORM_STATE, ri.PUBLISH_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, contract.PLATFORM_POSE, ri.PUBLISH_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_sample, ri.LOOP_QOS)
         self.samples = 0
         self.rejected = 0
         self.last_error = ''
@@ -45,8 +46,8 @@ class FkEstimatorNode(Node):
         self.last_stamp = None
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
-            f'fk_estimator: {self.resolve_topic_name(ri.ACTUATOR_STATES)} -> '
-            f'{self.resolve_topic_name(ri.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '
+            f'fk_estimator: {self.resolve_topic_name(contract.ACTUATOR_STATES)} -> '
+            f'{self.resolve_topic_name(contract.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '
             f'parameters {self.params.source_file}')
 
     def reject(self, why: str):
@@ -57,11 +58,11 @@ class FkEstimatorNode(Node):
 
     def on_sample(self, msg: JointState):
         try:
-            lengths = ri.ordered_values(msg.name, msg.position, ri.ACTUATOR_NAMES,
+            lengths = contract.ordered_values(msg.name, msg.position, contract.ACTUATOR_NAMES,
                                         'actuator_states.position')
-            t = ri.stamp_to_sec(msg.header.stamp)
+            t = contract.stamp_to_sec(msg.header.stamp)
             est = self.estimator.update(t, lengths)
-        except (ri.MessageError, KinematicsError, EstimatorError) as exc:
+        except (contract.MessageError, KinematicsError, EstimatorError) as exc:
             self.reject(str(exc))
             return
         self.samples += 1
@@ -70,8 +71,8 @@ class FkEstimatorNode(Node):
         self.last_stamp = t
         out = JointState()
         out.header.stamp = msg.header.stamp
-        out.header.frame_id = ri.BASE_FRAME
-        out.name = list(ri.JOINT_NAMES)
+        out.header.frame_id = contract.BASE_FRAME
+        out.name = list(contract.JOINT_NAMES)
         out.position = est.theta.tolist()
         out.velocity = est.theta_dot.tolist()
         self.pub_state.publish(out)

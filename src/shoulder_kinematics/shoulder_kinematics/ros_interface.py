@@ -1,88 +1,29 @@
-"""The topic contract shared by every node (the ROS side; the math modules never import this).
-
-Names are relative: every node runs in the namespace /shoulder by default (remap with
-``--ros-args -r __ns:=/other``); /clock and /diagnostics are absolute.
+"""rclpy helpers shared by the nodes: QoS profiles, parameter declaration, diagnostics, the
+spin loop. The contract itself (names, types, QoS as data, message checks) is
+`shoulder_kinematics.contract`, which imports no rclpy.
 """
 from __future__ import annotations
 
-import math
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-
-from shoulder_kinematics.rotation import AXES
-
-ACTUATOR_NAMES = ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_4')
-JOINT_NAMES = AXES                       # theta_x, theta_y, theta_z
-BASE_FRAME = 'shoulder_base'
-DEFAULT_NAMESPACE = '/shoulder'
-
-ACTUATOR_STATES = 'actuator_states'      # sensor_msgs/JointState, plant/driver -> estimator, controller
-ACTUATOR_COMMANDS = 'actuator_commands'  # sensor_msgs/JointState, controller -> plant/driver
-PLATFORM_STATE = 'platform_state'        # sensor_msgs/JointState, estimator -> controller
-PLATFORM_POSE = 'platform_pose'          # geometry_msgs/PoseStamped, estimator -> tools
-REFERENCE = 'reference'                  # trajectory_msgs/JointTrajectory, user -> controller
-EXTERNAL_TORQUE = 'external_torque'      # geometry_msgs/WrenchStamped, plant/driver -> controller
-IMPEDANCE_ERROR = 'impedance_error'      # geometry_msgs/Vector3Stamped, controller -> tools
-IMPEDANCE_RESIDUAL = 'impedance_residual'  # geometry_msgs/Vector3Stamped, controller -> tools
-TRUE_STATE = 'sim/true_state'            # sensor_msgs/JointState, plant -> tests, tools
-CLOCK = '/clock'                         # rosgraph_msgs/Clock, plant
-DIAGNOSTICS = '/diagnostics'             # diagnostic_msgs/DiagnosticArray, every node
-START_SERVICE = 'sim/start'              # std_srvs/Trigger, plant (lockstep start under bringup)
-
-# Control-loop subscriptions: reliable (the lockstep loop must not lose the one message it
-# waits for) and keep only the newest sample: a node that falls behind in realtime mode
-# skips to the latest sample instead of working through a backlog of stale ones.
-LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                      depth=1, durability=DurabilityPolicy.VOLATILE)
-# Publishers keep more history: a reliable writer drops unacknowledged samples once its
-# history is full, so a recorder that falls behind for a moment would lose them.
-PUBLISH_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                         depth=1000, durability=DurabilityPolicy.VOLATILE)
-# The reference is latched: a controller that starts later still gets the last one.
-REFERENCE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                           depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                             history=HistoryPolicy.KEEP_LAST, depth=50)
+from shoulder_kinematics import contract
+from shoulder_kinematics.contract import QosSpec
 
 
-class MessageError(ValueError):
-    """A message that breaks the contract; the text says how."""
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy QoSProfile of a contract QosSpec."""
+    return QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                    else DurabilityPolicy.VOLATILE))
 
 
-def stamp_to_sec(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def sec_to_stamp(t: float, stamp_cls):
-    ns = int(round(t * 1e9))
-    return stamp_cls(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def stamp_to_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def ordered_values(names, values, expected, what: str):
-    """values reordered to `expected` names; MessageError for unknown/missing/non-finite."""
-    names = list(names)
-    values = list(values)
-    if len(names) != len(expected):
-        raise MessageError(f'{what}: expected {len(expected)} names {list(expected)}, '
-                           f'got {len(names)}: {names}')
-    if len(values) != len(names):
-        raise MessageError(f'{what}: {len(names)} names but {len(values)} values')
-    unknown = [n for n in names if n not in expected]
-    if unknown:
-        raise MessageError(f'{what}: unknown names {unknown} (expected {list(expected)})')
-    if len(set(names)) != len(names):
-        raise MessageError(f'{what}: duplicate names {names}')
-    out = [0.0] * len(expected)
-    for n, v in zip(names, values):
-        v = float(v)
-        if not math.isfinite(v):
-            raise MessageError(f'{what}: {n} = {v} is not finite')
-        out[expected.index(n)] = v
-    return out
+LOOP_QOS = qos_profile(contract.LOOP_QOS)
+PUBLISH_QOS = qos_profile(contract.PUBLISH_QOS)
+RECORD_QOS = qos_profile(contract.RECORD_QOS)
+REFERENCE_QOS = qos_profile(contract.REFERENCE_QOS)
+DIAGNOSTICS_QOS = qos_profile(contract.DIAGNOSTICS_QOS)
 
 
 def diagnostic_status(name: str, level: int, message: str, values: dict, hardware_id: str = ''):

@@ -23,6 +23,7 @@ import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 from shoulder_description import load_parameters  # noqa: E402
+from shoulder_kinematics import contract  # noqa: E402
 from shoulder_kinematics import ros_interface as ri  # noqa: E402
 from shoulder_kinematics.kinematics import ShoulderKinematics  # noqa: E402
 from shoulder_kinematics.rotation import quaternion_from_angles  # noqa: E402
@@ -49,15 +50,15 @@ class FkHarness:
         self.proc = graph.start('shoulder_kinematics', 'fk_estimator', params)
         node = graph.init_ros()
         qos = rg.test_qos()
-        self.pub = node.create_publisher(JointState, ri.ACTUATOR_STATES, qos)
-        self.states = rg.Collector(graph, JointState, ri.PLATFORM_STATE, qos)
-        self.poses = rg.Collector(graph, PoseStamped, ri.PLATFORM_POSE, qos)
+        self.pub = node.create_publisher(JointState, contract.ACTUATOR_STATES, qos)
+        self.states = rg.Collector(graph, JointState, contract.PLATFORM_STATE, qos)
+        self.poses = rg.Collector(graph, PoseStamped, contract.PLATFORM_POSE, qos)
         self.diag = rg.DiagnosticsWatcher(graph)          # last: the discovery handshake
         rg.wait_for_diagnostics(graph, self.diag, STATUS)
         graph.wait_for_subscribers(self.pub)
 
     @staticmethod
-    def sample(stamp_ns: int, lengths, names=ri.ACTUATOR_NAMES):
+    def sample(stamp_ns: int, lengths, names=contract.ACTUATOR_NAMES):
         from sensor_msgs.msg import JointState
         m = JointState()
         m.header.stamp = rg.make_stamp(stamp_ns)
@@ -114,7 +115,7 @@ def test_orientations_over_workspace(ros_graph, kin):
     order = [2, 0, 3, 1]
     stamp = T0_NS + len(thetas) * DT_NS
     state, pose = h.exchange(h.sample(stamp, [lengths[i] for i in order],
-                                      [ri.ACTUATOR_NAMES[i] for i in order]))
+                                      [contract.ACTUATOR_NAMES[i] for i in order]))
     _check_output(state, pose, stamp, theta)
     assert len(h.states.msgs) == len(thetas) + 1 and not h.states.duplicates
     d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'samples') == len(thetas) + 1)
@@ -216,11 +217,11 @@ def test_bad_samples_are_rejected_and_counted(ros_graph, kin):
     nan_l = l_ok.copy()
     nan_l[2] = float('nan')
     bad = [
-        ('NaN length', nan_l, ri.ACTUATOR_NAMES),
-        ('3 names', l_ok[:3], ri.ACTUATOR_NAMES[:3]),
+        ('NaN length', nan_l, contract.ACTUATOR_NAMES),
+        ('3 names', l_ok[:3], contract.ACTUATOR_NAMES[:3]),
         ('unknown names', l_ok, ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_9')),
-        ('unreachable lengths', [0.2] * 4, ri.ACTUATOR_NAMES),
-        ('stamp going backwards', l_ok, ri.ACTUATOR_NAMES),
+        ('unreachable lengths', [0.2] * 4, contract.ACTUATOR_NAMES),
+        ('stamp going backwards', l_ok, contract.ACTUATOR_NAMES),
     ]
     stamp = T0_NS
     valid_stamps, bad_stamps = [], []

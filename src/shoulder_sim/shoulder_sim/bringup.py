@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
+from shoulder_kinematics import contract
 from shoulder_sim.scenario import ScenarioError, load_scenario
 
 NAMESPACE = '/shoulder'
@@ -176,10 +177,10 @@ class Monitor:
         rclpy.init(args=['--ros-args', '-r', f'__ns:={NAMESPACE}'],
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = Node('bringup')
-        self.pub_ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.REFERENCE_QOS)
-        self.start_client = self.node.create_client(Trigger, ri.START_SERVICE)
+        self.pub_ref = self.node.create_publisher(JointTrajectory, contract.REFERENCE, ri.REFERENCE_QOS)
+        self.start_client = self.node.create_client(Trigger, contract.START_SERVICE)
         self.diag: dict[str, dict] = {}
-        self.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self.on_diag,
+        self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.on_diag,
                                       ri.DIAGNOSTICS_QOS)
 
     def on_diag(self, msg):
@@ -206,7 +207,7 @@ class Monitor:
         from builtin_interfaces.msg import Duration
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         msg = JointTrajectory()
-        msg.joint_names = list(self.ri.JOINT_NAMES)
+        msg.joint_names = list(contract.JOINT_NAMES)
         for w in scenario.waypoints:
             p = JointTrajectoryPoint()
             p.positions = [float(x) for x in w.position]
@@ -298,16 +299,16 @@ def run(argv=None) -> int:
         monitor = Monitor()   # wall time: it only watches and starts
         ri = monitor.ri
         rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
-        expect = {ri.ACTUATOR_STATES: (1, 2 + rec), ri.PLATFORM_STATE: (1, 1 + rec),
-                  ri.ACTUATOR_COMMANDS: (1, 1 + rec), ri.EXTERNAL_TORQUE: (1, 1 + rec),
-                  ri.REFERENCE: (1, 1 + rec), ri.PLATFORM_POSE: (1, rec),
-                  ri.IMPEDANCE_ERROR: (1, rec), ri.IMPEDANCE_RESIDUAL: (1, rec)}
+        expect = {contract.ACTUATOR_STATES: (1, 2 + rec), contract.PLATFORM_STATE: (1, 1 + rec),
+                  contract.ACTUATOR_COMMANDS: (1, 1 + rec), contract.EXTERNAL_TORQUE: (1, 1 + rec),
+                  contract.REFERENCE: (1, 1 + rec), contract.PLATFORM_POSE: (1, rec),
+                  contract.IMPEDANCE_ERROR: (1, rec), contract.IMPEDANCE_RESIDUAL: (1, rec)}
         if not args.no_plant:
-            expect[ri.TRUE_STATE] = (1, rec)
-            expect[ri.CLOCK] = (1, 2 + rec)    # estimator, controller (sim time), recorder
+            expect[contract.TRUE_STATE] = (1, rec)
+            expect[contract.CLOCK] = (1, 2 + rec)    # estimator, controller (sim time), recorder
         if args.no_plant:
             print('bringup: hardware mode: waiting for a driver publishing '
-                  f'{NAMESPACE}/{ri.ACTUATOR_STATES} and {NAMESPACE}/{ri.EXTERNAL_TORQUE}', flush=True)
+                  f'{NAMESPACE}/{contract.ACTUATOR_STATES} and {NAMESPACE}/{contract.EXTERNAL_TORQUE}', flush=True)
         deadline = time.monotonic() + args.connect_timeout
         missing = ['(not checked yet)']
         while missing:

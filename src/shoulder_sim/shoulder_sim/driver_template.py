@@ -26,6 +26,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.kinematics import ShoulderKinematics
 
@@ -40,10 +41,10 @@ class DriverTemplate(Node):
         self.params = ri.load_description(params_file)
         self.kin = ShoulderKinematics(self.params)
         self.f_min, self.f_max = self.params.force_limits
-        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.PUBLISH_QOS)
-        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, ri.ACTUATOR_COMMANDS, self.on_command, ri.LOOP_QOS)
+        self.pub_states = self.create_publisher(JointState, contract.ACTUATOR_STATES, ri.PUBLISH_QOS)
+        self.pub_torque = self.create_publisher(WrenchStamped, contract.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.ACTUATOR_COMMANDS, self.on_command, ri.LOOP_QOS)
         self.commands = 0
         self.rejected = 0
         self.last_forces = [0.0] * 4
@@ -71,20 +72,20 @@ class DriverTemplate(Node):
         lengths, forces = self.read_sensors()
         w = WrenchStamped()
         w.header.stamp = stamp
-        w.header.frame_id = ri.BASE_FRAME
+        w.header.frame_id = contract.BASE_FRAME
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = self.read_torque_sensor()
         self.pub_torque.publish(w)
         js = JointState()
         js.header.stamp = stamp
-        js.name = list(ri.ACTUATOR_NAMES)
+        js.name = list(contract.ACTUATOR_NAMES)
         js.position = [float(x) for x in lengths]
         js.effort = [float(x) for x in forces]
         self.pub_states.publish(js)
 
     def on_command(self, msg: JointState):
         try:
-            f = ri.ordered_values(msg.name, msg.effort, ri.ACTUATOR_NAMES, 'actuator_commands.effort')
-        except ri.MessageError as exc:
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES, 'actuator_commands.effort')
+        except contract.MessageError as exc:
             self.rejected += 1
             self.get_logger().warn(f'command rejected, holding zero force: {exc}',
                                    throttle_duration_sec=1.0)

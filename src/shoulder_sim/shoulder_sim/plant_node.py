@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.rotation import base_from_generalized_torque
 from shoulder_sim.plant import PlantSimulator, hold_force
@@ -90,14 +91,14 @@ class PlantNode(Node):
         self.tau_gen = np.zeros(3)
         self.step_timer = None       # realtime mode: the wall-clock stepping timer
 
-        self.pub_clock = self.create_publisher(Clock, ri.CLOCK, ri.PUBLISH_QOS)
-        self.pub_states = self.create_publisher(JointState, ri.ACTUATOR_STATES, ri.PUBLISH_QOS)
-        self.pub_torque = self.create_publisher(WrenchStamped, ri.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
-        self.pub_true = self.create_publisher(JointState, ri.TRUE_STATE, ri.PUBLISH_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        self.sub_cmd = self.create_subscription(JointState, ri.ACTUATOR_COMMANDS, self.on_command,
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, ri.PUBLISH_QOS)
+        self.pub_states = self.create_publisher(JointState, contract.ACTUATOR_STATES, ri.PUBLISH_QOS)
+        self.pub_torque = self.create_publisher(WrenchStamped, contract.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
+        self.pub_true = self.create_publisher(JointState, contract.TRUE_STATE, ri.PUBLISH_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
+        self.sub_cmd = self.create_subscription(JointState, contract.ACTUATOR_COMMANDS, self.on_command,
                                                 ri.LOOP_QOS)
-        self.create_service(Trigger, ri.START_SERVICE, self.on_start)
+        self.create_service(Trigger, contract.START_SERVICE, self.on_start)
         self.create_timer(0.02 if self.mode == 'lockstep' else 0.5, self.watchdog)
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
@@ -143,7 +144,7 @@ class PlantNode(Node):
     # ------------------------------------------------------------------ sample publishing
     def publish_sample(self):
         t = self.k * self.dt
-        stamp = ri.sec_to_stamp(t, type(Clock().clock))
+        stamp = contract.sec_to_stamp(t, type(Clock().clock))
         clk = Clock()
         clk.clock = stamp
         self.pub_clock.publish(clk)
@@ -151,14 +152,14 @@ class PlantNode(Node):
         self.tau_gen = np.array(pulses_torque(self.pulses, t))
         w = WrenchStamped()
         w.header.stamp = stamp
-        w.header.frame_id = ri.BASE_FRAME
+        w.header.frame_id = contract.BASE_FRAME
         tb = base_from_generalized_torque(self.sim.theta, self.tau_gen)
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (float(v) for v in tb)
         self.pub_torque.publish(w)
         s = self.sim.sense()
         js = JointState()
         js.header.stamp = stamp
-        js.name = list(ri.ACTUATOR_NAMES)
+        js.name = list(contract.ACTUATOR_NAMES)
         js.position = s.lengths.tolist()
         js.effort = s.forces.tolist()
         self.publish_wall[int(round(t * 1e9))] = time.monotonic()
@@ -168,8 +169,8 @@ class PlantNode(Node):
         self.pub_states.publish(js)
         tr = JointState()
         tr.header.stamp = stamp
-        tr.header.frame_id = ri.BASE_FRAME
-        tr.name = list(ri.JOINT_NAMES)
+        tr.header.frame_id = contract.BASE_FRAME
+        tr.name = list(contract.JOINT_NAMES)
         tr.position = self.sim.theta.tolist()
         tr.velocity = self.sim.theta_dot.tolist()
         self.pub_true.publish(tr)
@@ -199,8 +200,8 @@ class PlantNode(Node):
     # ------------------------------------------------------------------ commands
     def on_command(self, msg: JointState):
         try:
-            f = ri.ordered_values(msg.name, msg.effort, ri.ACTUATOR_NAMES, 'actuator_commands.effort')
-        except ri.MessageError as exc:
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES, 'actuator_commands.effort')
+        except contract.MessageError as exc:
             self.counts['rejected'] += 1
             self.last_error = f'command rejected, holding zero force: {exc}'
             self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
@@ -208,7 +209,7 @@ class PlantNode(Node):
             valid = False
         else:
             valid = True
-        stamp_ns = ri.stamp_to_ns(msg.header.stamp)
+        stamp_ns = contract.stamp_to_ns(msg.header.stamp)
         current_ns = int(round(self.k * self.dt * 1e9))
         sent = self.publish_wall.get(stamp_ns)
         if sent is not None:
@@ -269,7 +270,7 @@ class PlantNode(Node):
         })
         bad = self.counts['rejected'] or self.counts['late'] or self.counts['stale']
         arr = DiagnosticArray()
-        arr.header.stamp = ri.sec_to_stamp(t, type(Clock().clock))
+        arr.header.stamp = contract.sec_to_stamp(t, type(Clock().clock))
         arr.status = [ri.diagnostic_status(
             f'{self.get_namespace().rstrip("/")}/plant',
             DiagnosticStatus.WARN if bad else DiagnosticStatus.OK,

@@ -47,25 +47,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from shoulder_sim.recording import (CONTRACT_TYPES, DEFAULT_FLUSH_INTERVAL, McapRecorder,
-                                    RecordingError)
+from shoulder_kinematics import contract
+from shoulder_kinematics import ros_interface as ri
+from shoulder_sim.recording import DEFAULT_FLUSH_INTERVAL, McapRecorder, RecordingError
 
-DEFAULT_TOPICS = [
-    'actuator_states', 'actuator_commands', 'platform_state', 'platform_pose', 'reference',
-    'external_torque', 'impedance_error', 'impedance_residual', 'sim/true_state',
-    '/clock', '/diagnostics',
-]
-LATCHED = ('reference',)        # relative names recorded with transient-local durability
-
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEFAULT_TOPICS = [t.name for t in contract.TOPICS]
+# relative names recorded with transient-local durability (latched)
+LATCHED = tuple(t.name for t in contract.TOPICS if t.qos.transient_local)
+DATA_QOS = ri.RECORD_QOS
+LATCHED_QOS = ri.REFERENCE_QOS
 
 
 class ConfigurationError(ValueError):
@@ -118,7 +110,7 @@ class RecorderNode(Node):
         if not entries:
             raise ConfigurationError("parameter 'topics' is empty: nothing to record")
 
-        contract = {self.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
+        known = {self.resolve_topic_name(k): v for k, v in contract.TOPIC_TYPES.items()}
         latched = {self.resolve_topic_name(k) for k in LATCHED}
         plan: dict[str, str | None] = {}          # resolved topic -> type (None: from graph)
         for entry in entries:
@@ -131,7 +123,7 @@ class RecorderNode(Node):
             except Exception as exc:   # rclpy raises several kinds for invalid names
                 raise ConfigurationError(f"parameter 'topics': invalid topic name {name!r}: "
                                          f'{exc}') from exc
-            plan[resolved] = type_name or contract.get(resolved)
+            plan[resolved] = type_name or known.get(resolved)
         for topic, type_name in plan.items():
             if type_name is not None:
                 message_class(type_name)        # fail early on an unknown type

@@ -52,32 +52,16 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from shoulder_kinematics import contract
+from shoulder_kinematics.contract import ACTUATOR_NAMES, JOINT_NAMES
+
 __all__ = [
     'DEFAULT_CHUNK_SIZE', 'DEFAULT_FLUSH_INTERVAL', 'McapRecorder', 'Recording', 'RecordingError',
-    'message_definition', 'read_recording', 'topic_arrays', 'CONTRACT_TYPES', 'THETA_NAMES',
-    'ACTUATOR_NAMES',
+    'message_definition', 'read_recording', 'topic_arrays',
 ]
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024      # bytes of uncompressed records per chunk
 DEFAULT_FLUSH_INTERVAL = 0.5          # [s] wall clock: the most a SIGKILL can lose
-
-THETA_NAMES = ('theta_x', 'theta_y', 'theta_z')
-ACTUATOR_NAMES = ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_4')
-
-# The topic contract: name (relative to the namespace, or absolute) -> message type.
-CONTRACT_TYPES: dict[str, str] = {
-    'actuator_states': 'sensor_msgs/msg/JointState',
-    'actuator_commands': 'sensor_msgs/msg/JointState',
-    'platform_state': 'sensor_msgs/msg/JointState',
-    'platform_pose': 'geometry_msgs/msg/PoseStamped',
-    'reference': 'trajectory_msgs/msg/JointTrajectory',
-    'external_torque': 'geometry_msgs/msg/WrenchStamped',
-    'impedance_error': 'geometry_msgs/msg/Vector3Stamped',
-    'impedance_residual': 'geometry_msgs/msg/Vector3Stamped',
-    'sim/true_state': 'sensor_msgs/msg/JointState',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
 
 _SEPARATOR = '=' * 80
 _PRIMITIVES = frozenset({
@@ -616,25 +600,25 @@ def topic_arrays(recording: Mapping[str, list], namespace: str | None = None) ->
             return None
         return recording[name]
 
-    for key, rel, names in (('platform_state', 'platform_state', THETA_NAMES),
-                            ('true_state', 'sim/true_state', THETA_NAMES),
-                            ('actuator_states', 'actuator_states', ACTUATOR_NAMES),
-                            ('actuator_commands', 'actuator_commands', ACTUATOR_NAMES)):
+    for key, rel, names in (('platform_state', contract.PLATFORM_STATE, JOINT_NAMES),
+                            ('true_state', contract.TRUE_STATE, JOINT_NAMES),
+                            ('actuator_states', contract.ACTUATOR_STATES, ACTUATOR_NAMES),
+                            ('actuator_commands', contract.ACTUATOR_COMMANDS, ACTUATOR_NAMES)):
         msgs = msgs_of(rel)
         if msgs is not None:
             out[key] = _sorted(_joint_state_arrays(msgs, names))
-    for key, rel in (('impedance_error', 'impedance_error'),
-                     ('impedance_residual', 'impedance_residual')):
+    for key, rel in (('impedance_error', contract.IMPEDANCE_ERROR),
+                     ('impedance_residual', contract.IMPEDANCE_RESIDUAL)):
         msgs = msgs_of(rel)
         if msgs is not None:
             out[key] = _sorted(_vector_arrays(msgs, lambda m: m.vector, 'vector'))
-    msgs = msgs_of('external_torque')
+    msgs = msgs_of(contract.EXTERNAL_TORQUE)
     if msgs is not None:
         d = _vector_arrays(msgs, lambda m: m.wrench.torque, 'torque_base')
         d['force'] = np.array([(m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)
                                for _, m in msgs], dtype=float).reshape(-1, 3)
         out['external_torque'] = _sorted(d)
-    msgs = msgs_of('platform_pose')
+    msgs = msgs_of(contract.PLATFORM_POSE)
     if msgs is not None:
         n = len(msgs)
         d = {'stamp_ns': np.array([_stamp_ns(m.header) for _, m in msgs], dtype=np.int64),
@@ -645,7 +629,7 @@ def topic_arrays(recording: Mapping[str, list], namespace: str | None = None) ->
              'position': np.array([(m.pose.position.x, m.pose.position.y, m.pose.position.z)
                                    for _, m in msgs], dtype=float).reshape(n, 3)}
         out['platform_pose'] = _sorted(d)
-    msgs = msgs_of('/clock')
+    msgs = msgs_of(contract.CLOCK)
     if msgs is not None:
         stamp = np.array([int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
                           for _, m in msgs], dtype=np.int64)

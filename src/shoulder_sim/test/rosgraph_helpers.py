@@ -42,7 +42,9 @@ from pathlib import Path
 
 import pytest
 
-NAMESPACE = '/shoulder'
+from shoulder_kinematics import contract
+
+NAMESPACE = contract.DEFAULT_NAMESPACE
 # Generous deadlines: the suite must pass on a loaded 2-core machine. Nothing waits for these
 # unless something is wrong; they only bound how long a broken test hangs.
 STARTUP_TIMEOUT = 30.0      # node process start (Python imports, DDS participant) + discovery
@@ -393,7 +395,7 @@ class DiagnosticsWatcher:
         self.graph = graph
         self.latest: dict[str, dict] = {}
         self.history: dict[str, list[dict]] = {}
-        self.sub = graph.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self._on_msg,
+        self.sub = graph.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_msg,
                                                   ri.DIAGNOSTICS_QOS)
 
     def _on_msg(self, msg):
@@ -447,7 +449,7 @@ def make_stamp(ns: int):
 
 
 def stamp_sec(ns: int) -> float:
-    """Seconds exactly as the nodes compute them (ros_interface.stamp_to_sec)."""
+    """Seconds exactly as the nodes compute them (contract.stamp_to_sec)."""
     return ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9
 
 

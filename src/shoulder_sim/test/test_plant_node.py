@@ -20,6 +20,7 @@ import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 from shoulder_description import load_parameters  # noqa: E402
+from shoulder_kinematics import contract  # noqa: E402
 from shoulder_kinematics import ros_interface as ri  # noqa: E402
 from shoulder_kinematics.dynamics import ShoulderDynamics  # noqa: E402
 from shoulder_sim.plant import hold_force  # noqa: E402
@@ -79,10 +80,10 @@ class PlantHarness:
         self.proc = graph.start('shoulder_sim', 'plant', params)
         node = graph.init_ros()
         self.qos = rg.test_qos()
-        self.states = rg.Collector(graph, JointState, ri.ACTUATOR_STATES, self.qos)
-        self.true = rg.Collector(graph, JointState, ri.TRUE_STATE, self.qos)
-        self.torque = rg.Collector(graph, WrenchStamped, ri.EXTERNAL_TORQUE, self.qos)
-        self.clock = rg.Collector(graph, Clock, ri.CLOCK, self.qos, stamp_attr='clock')
+        self.states = rg.Collector(graph, JointState, contract.ACTUATOR_STATES, self.qos)
+        self.true = rg.Collector(graph, JointState, contract.TRUE_STATE, self.qos)
+        self.torque = rg.Collector(graph, WrenchStamped, contract.EXTERNAL_TORQUE, self.qos)
+        self.clock = rg.Collector(graph, Clock, contract.CLOCK, self.qos, stamp_attr='clock')
         self.diag = rg.DiagnosticsWatcher(graph)          # last: the discovery handshake
         d = rg.wait_for_diagnostics(graph, self.diag, STATUS)
         assert d['started'] == 'False'      # autostart waits for a command publisher
@@ -92,10 +93,10 @@ class PlantHarness:
     def connect(self):
         """Create the command publisher: with autostart the plant starts once it sees it."""
         from sensor_msgs.msg import JointState
-        self.pub = self.graph.node.create_publisher(JointState, ri.ACTUATOR_COMMANDS, self.qos)
+        self.pub = self.graph.node.create_publisher(JointState, contract.ACTUATOR_COMMANDS, self.qos)
         self.graph.wait_for_subscribers(self.pub)
 
-    def command(self, ns: int, effort, names=ri.ACTUATOR_NAMES):
+    def command(self, ns: int, effort, names=contract.ACTUATOR_NAMES):
         from sensor_msgs.msg import JointState
         m = JointState()
         m.header.stamp = rg.make_stamp(ns)
@@ -120,7 +121,7 @@ class PlantHarness:
 
 
 def zero(_k):
-    return [0.0] * 4, ri.ACTUATOR_NAMES
+    return [0.0] * 4, contract.ACTUATOR_NAMES
 
 
 def true_arrays(msgs):
@@ -163,12 +164,12 @@ def test_lockstep_zero_force_follows_the_dynamics(ros_graph, params, dyn):
     kin = dyn.kinematics
     for k in range(n + 1):
         s = h.states.by_stamp[k * DT_NS]
-        assert list(s.name) == list(ri.ACTUATOR_NAMES)
+        assert list(s.name) == list(contract.ACTUATOR_NAMES)
         np.testing.assert_allclose(s.position, kin.lengths(th[k]), rtol=0, atol=1e-15)
         expected_f = hold_force(params, THETA0) if k == 0 else np.zeros(4)
         np.testing.assert_allclose(s.effort, expected_f, rtol=1e-12, atol=1e-9)
         t = h.true.by_stamp[k * DT_NS]
-        assert list(t.name) == list(ri.JOINT_NAMES) and t.header.frame_id == ri.BASE_FRAME
+        assert list(t.name) == list(contract.JOINT_NAMES) and t.header.frame_id == contract.BASE_FRAME
         w = h.torque.by_stamp[k * DT_NS].wrench.torque
         assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
     d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'commands') >= n,
@@ -215,13 +216,13 @@ def test_lockstep_bad_commands_are_rejected_and_hold_zero_force(ros_graph, param
     nan = valid.copy()
     nan[1] = float('nan')
     pattern = [
-        ('valid', valid, ri.ACTUATOR_NAMES),
-        ('NaN effort', nan, ri.ACTUATOR_NAMES),
-        ('valid', valid, ri.ACTUATOR_NAMES),
-        ('3 entries', valid[:3], ri.ACTUATOR_NAMES[:3]),
-        ('valid', valid, ri.ACTUATOR_NAMES),
+        ('valid', valid, contract.ACTUATOR_NAMES),
+        ('NaN effort', nan, contract.ACTUATOR_NAMES),
+        ('valid', valid, contract.ACTUATOR_NAMES),
+        ('3 entries', valid[:3], contract.ACTUATOR_NAMES[:3]),
+        ('valid', valid, contract.ACTUATOR_NAMES),
         ('unknown names', valid, ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_7')),
-        ('inf effort', [np.inf, 0.0, 0.0, 0.0], ri.ACTUATOR_NAMES),
+        ('inf effort', [np.inf, 0.0, 0.0, 0.0], contract.ACTUATOR_NAMES),
     ]
     n = 140
 

@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
+from shoulder_kinematics import contract  # noqa: E402
 from shoulder_kinematics import ros_interface as ri  # noqa: E402
 from shoulder_sim.bringup import Child, stop_all  # noqa: E402
 
@@ -49,17 +50,17 @@ class Driver:
         node = graph.node
         self.k = 0
         if name == 'plant':
-            self.sub = rg.Collector(graph, JointState, ri.ACTUATOR_STATES, qos)
-            self.pub = node.create_publisher(JointState, ri.ACTUATOR_COMMANDS, qos)
+            self.sub = rg.Collector(graph, JointState, contract.ACTUATOR_STATES, qos)
+            self.pub = node.create_publisher(JointState, contract.ACTUATOR_COMMANDS, qos)
         elif name == 'fk_estimator':
             from shoulder_description import load_parameters
             from shoulder_kinematics.kinematics import ShoulderKinematics
             self.lengths = ShoulderKinematics(load_parameters()).lengths([0.1, -0.05, 0.02])
-            self.sub = rg.Collector(graph, JointState, ri.PLATFORM_STATE, qos)
-            self.pub = node.create_publisher(JointState, ri.ACTUATOR_STATES, qos)
+            self.sub = rg.Collector(graph, JointState, contract.PLATFORM_STATE, qos)
+            self.pub = node.create_publisher(JointState, contract.ACTUATOR_STATES, qos)
         else:
-            self.sub = rg.Collector(graph, JointState, ri.ACTUATOR_COMMANDS, qos)
-            self.pub = node.create_publisher(JointState, ri.PLATFORM_STATE, qos)
+            self.sub = rg.Collector(graph, JointState, contract.ACTUATOR_COMMANDS, qos)
+            self.pub = node.create_publisher(JointState, contract.PLATFORM_STATE, qos)
         self.answered = None
 
     @property
@@ -82,16 +83,16 @@ class Driver:
                 return
             self.answered = newest
             m.header.stamp = rg.make_stamp(newest)
-            m.name = list(ri.ACTUATOR_NAMES)
+            m.name = list(contract.ACTUATOR_NAMES)
             m.effort = [0.0] * 4
         else:
             self.k += 1
             m.header.stamp = rg.make_stamp(1_000_000_000 + self.k * 1_000_000)
             if self.name == 'fk_estimator':
-                m.name = list(ri.ACTUATOR_NAMES)
+                m.name = list(contract.ACTUATOR_NAMES)
                 m.position = [float(x) for x in self.lengths]
             else:
-                m.name = list(ri.JOINT_NAMES)
+                m.name = list(contract.JOINT_NAMES)
                 m.position = [0.05, -0.02, 0.01]
                 m.velocity = [0.0, 0.0, 0.0]
         self.pub.publish(m)

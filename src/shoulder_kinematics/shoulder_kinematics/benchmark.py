@@ -11,7 +11,6 @@ the goals (FK < 20 us, full model evaluation < 50 us); it is information, not a 
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import sys
 import time
@@ -28,16 +27,6 @@ MODEL_GOAL_US = 50.0
 BATCH_ORIENTATIONS = 1000
 
 
-def _percentile(samples: Sequence[float], q: float) -> float:
-    s = sorted(samples)
-    if len(s) == 1:
-        return s[0]
-    pos = q * (len(s) - 1)
-    lo = int(math.floor(pos))
-    hi = min(lo + 1, len(s) - 1)
-    return s[lo] + (s[hi] - s[lo]) * (pos - lo)
-
-
 def _time_per_call(fn: Callable[[int], object], calls: int, repeat: int) -> tuple[float, float]:
     """(median, p90) per-call time [us]; fn(i) runs call i (inputs cycle through a pool)."""
     for i in range(min(calls, 200)):       # warm-up
@@ -48,7 +37,8 @@ def _time_per_call(fn: Callable[[int], object], calls: int, repeat: int) -> tupl
         for i in range(calls):
             fn(i)
         per_call.append((time.perf_counter_ns() - t0) / calls / 1000.0)
-    return statistics.median(per_call), _percentile(per_call, 0.9)
+    # numpy's default ('linear') percentile: the 90th of the batch samples
+    return float(np.median(per_call)), float(np.percentile(per_call, 90.0))
 
 
 def _load(path: str | None):

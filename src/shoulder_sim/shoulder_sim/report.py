@@ -66,7 +66,7 @@ def load_inputs(directory: str, scenario_path: str | None = None):
     except RecordingError as exc:
         raise InputError(str(exc)) from exc
     arrays = topic_arrays(recording)
-    required = list(REQUIRED_TOPICS) + (['external_torque'] if scenario.pulses else [])
+    required = list(REQUIRED_TOPICS) + ([contract.EXTERNAL_TORQUE] if scenario.pulses else [])
     missing = []
     for key in required:
         if key not in arrays:

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from shoulder_kinematics import contract
 from shoulder_sim.report_fit import (INITIAL_SLOPE_WINDOW_S, fit_second_order, initial_state,
                                      predicted_overshoot, simulate_second_order, uniform_dt)
 
@@ -75,7 +76,8 @@ ANALYSIS = {
     'initial_slope_window_s': INITIAL_SLOPE_WINDOW_S,
 }
 AXES = ('theta_x', 'theta_y', 'theta_z')
-REQUIRED_TOPICS = ('platform_state', 'impedance_error', 'impedance_residual')
+# topic_arrays keys, which are the contract's relative topic names
+REQUIRED_TOPICS = (contract.PLATFORM_STATE, contract.IMPEDANCE_ERROR, contract.IMPEDANCE_RESIDUAL)
 
 CONTROLLER_STATUS_SUFFIX = 'impedance_controller'
 GAIN_KEYS = {'inertia': 'target_inertia', 'damping': 'target_damping',

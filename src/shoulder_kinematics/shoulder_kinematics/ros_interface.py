@@ -71,34 +71,182 @@ def load_description(params_file: str):
     return load_parameters(params_file or None)
 
 
+HELP_FLAGS = ('-h', '--help')
+
+
+def ros_arguments(argv) -> list[str]:
+    """argv for rclpy.init: the user's arguments, then the default namespace.
+
+    `--ros-args -r __ns:=DEFAULT_NAMESPACE` is appended at the end: rcl applies the first
+    matching remap rule (rcl/src/rcl/remap.c, rcl_remap_first_match), so a user's own
+    `-r __ns:=/other` (or `-r node:__ns:=/other`) comes earlier and wins, and a node started
+    with no arguments, as `ros2 run` does, lives under the documented namespace.
+    """
+    return [*argv, '--ros-args', '-r', f'__ns:={contract.DEFAULT_NAMESPACE}']
+
+
+def wants_help(argv) -> bool:
+    """-h or --help among the program arguments (before any --ros-args)."""
+    args = list(argv[1:])
+    if '--ros-args' in args:
+        args = args[:args.index('--ros-args')]
+    return any(a in HELP_FLAGS for a in args)
+
+
+def _literal(node, names=None) -> str:
+    """A parameter default from the source: its value (a literal, a module-level name or
+    list/tuple of one), else its source text."""
+    import ast
+    try:
+        return repr(ast.literal_eval(node))
+    except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+        pass
+    names = names or {}
+    if isinstance(node, ast.Name) and node.id in names:
+        return repr(names[node.id])
+    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+            and node.func.id in ('list', 'tuple') and len(node.args) == 1
+            and isinstance(node.args[0], ast.Name) and node.args[0].id in names):
+        return repr(list(names[node.args[0].id]))
+    return ast.unparse(node)
+
+
+def _text(node) -> str:
+    import ast
+    try:
+        value = ast.literal_eval(node)
+        return value if isinstance(value, str) else repr(value)
+    except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+        return ast.unparse(node)
+
+
+def declared_parameters(source: str, names=None) -> list[tuple[str, str, str]]:
+    """(name, default, description) of the parameters a node module declares, read from its
+    source (no rclpy, no DDS): calls `declare(node, 'name', default, 'description', ...)`
+    (also as `ri.declare` or an alias `d = ri.declare`) and
+    `declare_parameter('name', default, ParameterDescriptor(description=...))`. A default that
+    is not a literal nor in `names` (e.g. the module's globals) is shown as its source text."""
+    import ast
+    tree = ast.parse(source)
+    aliases = {'declare'}
+    for n in ast.walk(tree):     # d = ri.declare
+        if (isinstance(n, ast.Assign) and len(n.targets) == 1
+                and isinstance(n.targets[0], ast.Name)
+                and isinstance(n.value, (ast.Attribute, ast.Name))
+                and getattr(n.value, 'attr', getattr(n.value, 'id', None)) == 'declare'):
+            aliases.add(n.targets[0].id)
+    out = []
+    for n in ast.walk(tree):
+        if not isinstance(n, ast.Call):
+            continue
+        f = n.func
+        fname = f.attr if isinstance(f, ast.Attribute) else getattr(f, 'id', None)
+        if fname in aliases and fname != 'declare_parameter' and len(n.args) >= 3:
+            name, default = n.args[1], n.args[2]
+            desc = n.args[3] if len(n.args) > 3 else next(
+                (k.value for k in n.keywords if k.arg == 'description'), None)
+        elif fname == 'declare_parameter' and len(n.args) >= 1:
+            name = n.args[0]
+            default = n.args[1] if len(n.args) > 1 else None
+            desc = None
+            if len(n.args) > 2 and isinstance(n.args[2], ast.Call):
+                desc = next((k.value for k in n.args[2].keywords if k.arg == 'description'),
+                            None)
+        else:
+            continue
+        if not (isinstance(name, ast.Constant) and isinstance(name.value, str)):
+            continue
+        out.append(((n.lineno, n.col_offset), name.value,
+                    _literal(default, names) if default is not None else '(none)',
+                    _text(desc) if desc is not None else ''))
+    return [entry[1:] for entry in sorted(out)]      # in source order
+
+
+def node_help(node_factory, prog: str) -> str:
+    """The --help text of a node executable: its module docstring, the parameters it declares
+    (with defaults and descriptions, read from the source), the executor parameter and how to
+    pass ROS arguments. Starts neither rclpy nor DDS."""
+    import inspect
+    import os
+    import textwrap
+    module = inspect.getmodule(node_factory)
+    prog = os.path.basename(prog or getattr(module, '__name__', 'node'))
+    doc = inspect.getdoc(module) or ''
+    try:
+        params = declared_parameters(inspect.getsource(module), vars(module))
+    except (OSError, TypeError, SyntaxError):
+        params = []
+    params.append(('executor', "'events'", EXECUTOR_DESCRIPTION))
+    lines = [f'usage: {prog} [-h] [--ros-args [-r __ns:=/NAMESPACE] [-p NAME:=VALUE ...] '
+             f'[--params-file FILE] ...]', '', doc, '', 'parameters (set at start with -p NAME:=VALUE or '
+             '--params-file FILE; read from the source):']
+    for name, default, desc in params:
+        lines.append(f'  {name} (default: {default})')
+        if desc:
+            lines += textwrap.wrap(desc, width=92, initial_indent='      ',
+                                   subsequent_indent='      ')
+    lines += ['', 'ROS arguments:']
+    lines += textwrap.wrap(
+        f'the node runs in the namespace {contract.DEFAULT_NAMESPACE} (topics '
+        f'{contract.DEFAULT_NAMESPACE}/...) unless remapped with --ros-args -r __ns:=/other. '
+        'ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE select the DDS domain and the '
+        'discovery range. On a running node: ros2 param describe <node> <parameter>.',
+        width=92, initial_indent='  ', subsequent_indent='  ')
+    return '\n'.join(lines)
+
+
+EXECUTOR_DESCRIPTION = ('rclpy executor: events (rclpy.experimental.EventsExecutor, several times '
+                        'less overhead per message) or single_threaded')
+
+
 def run_node(node_factory, argv=None):
-    """rclpy boilerplate: init, build the node, spin, shut down cleanly on SIGINT/SIGTERM."""
+    """rclpy boilerplate shared by every node executable.
+
+    * `-h`/`--help` (before any --ros-args): print node_help and return 0 without starting
+      rclpy;
+    * rclpy.init with ros_arguments(argv): the node runs in contract.DEFAULT_NAMESPACE unless
+      the user remaps `__ns`; unparsable ROS arguments: message, return 2;
+    * build the node with node_factory(), declare `executor` (events | single_threaded) and
+      spin until SIGINT/SIGTERM (logged as `stopped (SIGINT)`) or shutdown;
+    * always call node.close() if the node has one (e.g. the recorder closes its file), then
+      destroy the node and shut rclpy down.
+    Returns the exit code: 0 after a normal stop, the code of a SystemExit raised by the node
+    (ri.fatal: 2), 1 for any other exception (printed).
+    """
     import sys
 
     import signal
     import threading
 
+    argv = list(sys.argv if argv is None else argv)
+    if wants_help(argv):
+        print(node_help(node_factory, argv[0] if argv else ''), flush=True)
+        return 0
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     # Our own SIGINT/SIGTERM handlers only set a flag that the spin loop checks: rclpy's handler
     # only wakes the wait-set executors, and shutting the context down from inside a signal
     # handler can deadlock on the context's lock or pull it away under a running callback.
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=ros_arguments(argv), signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:   # noqa: BLE001 - rclpy raises RCLError for unparsable --ros-args
+        print(f'{argv[0] if argv else "node"}: refusing to start: bad ROS arguments: {exc}',
+              file=sys.stderr, flush=True)
+        return 2
     stop = threading.Event()
+    received: list[str] = []
 
     def on_signal(signum, _frame):
+        received.append(signal.Signals(signum).name)
         stop.set()
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     executor = None
     try:
         node = node_factory()
-        kind = declare(node, 'executor', 'events',
-                       'rclpy executor: events (rclpy.experimental.EventsExecutor, several times '
-                       'less overhead per message) or single_threaded',
+        kind = declare(node, 'executor', 'events', EXECUTOR_DESCRIPTION,
                        additional='one of: events, single_threaded')
         if kind == 'events':
             from rclpy.experimental import EventsExecutor
@@ -112,6 +260,8 @@ def run_node(node_factory, argv=None):
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        if received:
+            node.get_logger().info(f'stopped ({received[0]})')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:
@@ -120,13 +270,17 @@ def run_node(node_factory, argv=None):
         print(f'fatal: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
         code = 1
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        try:
+            if executor is not None:
+                executor.shutdown()
+        finally:
+            if node is not None:
+                close = getattr(node, 'close', None)
+                if close is not None:
+                    close()
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+            for s, h in previous.items():
+                signal.signal(s, h)
     return code

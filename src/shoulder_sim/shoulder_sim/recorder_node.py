@@ -1,7 +1,10 @@
 """recorder: writes the shoulder topics to one MCAP file (raw CDR, nothing decoded).
 
-    ros2 run shoulder_sim recorder --ros-args -r __ns:=/shoulder \\
-        -p output_path:=/tmp/run/recording.mcap [-p use_sim_time:=true] [-p topics:=[...]]
+    ros2 run shoulder_sim recorder --ros-args -p output_path:=/tmp/run/recording.mcap \\
+        [-r __ns:=/other] [-p use_sim_time:=true] [-p topics:=[...]]
+
+It runs in the namespace /shoulder (contract.DEFAULT_NAMESPACE) unless remapped with
+`-r __ns:=/other`; `recorder --help` lists its parameters without starting anything.
 
 Parameters (read only):
   output_path (string, required)   the .mcap file to write (parent directories are created; an
@@ -15,9 +18,11 @@ Parameters (read only):
                                    appears.
   flush_interval (double, 0.5 s)   wall-clock period at which the chunk in progress is written
                                    out: the most a SIGKILL can lose (see shoulder_sim.recording).
-  executor (string, 'events')      'events': rclpy.experimental.EventsExecutor (C++ dispatch,
+  executor (string, 'events')      declared by ros_interface.run_node like for every node:
+                                   'events': rclpy.experimental.EventsExecutor (C++ dispatch,
                                    ~50 us of CPU per message: ~10 topics at 1 kHz fit);
-                                   'single': SingleThreadedExecutor (~4x the CPU per message).
+                                   'single_threaded': SingleThreadedExecutor (~4x the CPU per
+                                   message).
 
 Every message is written with log_time = publish_time = the node clock at reception (sim time
 under bringup, which passes use_sim_time:=true). Subscriptions: reliable, keep last 1000,
@@ -26,28 +31,26 @@ topics are recorded from the moment a publisher is matched: start the recorder f
 for the match (bringup checks the subscription counts). A publisher offering best-effort QoS does
 not match (logged as a warning naming the topic).
 
-Stopping: SIGINT and SIGTERM set a flag that the spin loop checks at least every 0.1 s; the file
-is then closed (summary, indexes, footer: a complete MCAP) and the number of messages per topic
-is logged. The signal never interrupts a write half way (rclpy's own signal handlers are not
-installed, so no KeyboardInterrupt can land inside a callback). SIGKILL leaves a file without
-footer whose flushed chunks read_recording recovers (see shoulder_sim.recording).
-Exit codes: 0 after a normal stop, 2 for a bad configuration (e.g. empty output_path), 1 when
-the file cannot be written.
+Stopping (ros_interface.run_node): SIGINT and SIGTERM set a flag that the spin loop checks at
+least every 0.1 s (logged as `stopped (SIGINT)`); run_node then calls RecorderNode.close(),
+which closes the file (summary, indexes, footer: a complete MCAP) and logs the number of
+messages per topic; it does so whatever ended the loop (a signal, a failed write, shutdown). The
+signal never interrupts a write half way (rclpy's own signal handlers are not installed, so no
+KeyboardInterrupt can land inside a callback). SIGKILL leaves a file without footer whose
+flushed chunks read_recording recovers (see shoulder_sim.recording).
+Exit codes: 0 after a normal stop, 2 for a bad configuration (e.g. empty output_path, an
+unknown message type, unparsable ROS arguments), 1 when the file cannot be opened or written.
 """
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
-import threading
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
@@ -89,14 +92,6 @@ class RecorderNode(Node):
         self.declare_parameter('flush_interval', DEFAULT_FLUSH_INTERVAL, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE, read_only=True,
             description='Wall-clock seconds between chunk flushes (the most a SIGKILL loses).'))
-        self.declare_parameter('executor', 'events', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="'events' (rclpy EventsExecutor, default: fast enough for the 1 kHz "
-                        "topics) or 'single' (SingleThreadedExecutor)."))
-        self.executor_kind = self.get_parameter('executor').value
-        if self.executor_kind not in ('events', 'single'):
-            raise ConfigurationError(f"parameter 'executor': expected 'events' or 'single', "
-                                     f'got {self.executor_kind!r}')
         self.output_path = self.get_parameter('output_path').value
         if not isinstance(self.output_path, str) or not self.output_path.strip():
             raise ConfigurationError(
@@ -133,6 +128,7 @@ class RecorderNode(Node):
         except RecordingError as exc:
             raise OSError(str(exc)) from exc
         self._latched = latched
+        self._closed = False
         self._subscriptions_by_topic: dict[str, object] = {}
         self._pending: set[str] = set()
         try:
@@ -192,81 +188,33 @@ class RecorderNode(Node):
             self._pending.discard(name)
 
     def close(self) -> dict[str, int]:
-        """Close the MCAP file (idempotent); returns messages written per topic."""
+        """Close the MCAP file (idempotent: logs only the first time); returns messages
+        written per topic. run_node calls it whatever ended the spin loop."""
         counts = self.recorder.counts
-        self.recorder.close()
+        if not self._closed:
+            self._closed = True
+            self.recorder.close()
+            total = sum(counts.values())
+            self.get_logger().info(
+                f'closed {self.output_path}: {total} messages'
+                + ''.join(f'\n  {topic}: {n}' for topic, n in sorted(counts.items())))
         return counts
 
 
-def _make_executor(kind: str, logger):
-    """rclpy's EventsExecutor (C++ dispatch: about 4x less CPU per message than the
-    SingleThreadedExecutor, which cannot keep up with ~10 topics at 1 kHz), else the
-    SingleThreadedExecutor."""
-    if kind == 'events':
-        try:
-            from rclpy.experimental import EventsExecutor
-            return EventsExecutor()
-        except (ImportError, AttributeError) as exc:
-            logger.warning(f'EventsExecutor unavailable ({exc}); using SingleThreadedExecutor')
-    return SingleThreadedExecutor()
+def make_node() -> RecorderNode:
+    """RecorderNode, with its start-up errors turned into run_node exit codes (logged)."""
+    try:
+        return RecorderNode()
+    except ConfigurationError as exc:
+        rclpy.logging.get_logger('recorder').error(f'refusing to start: {exc}')
+        raise SystemExit(2) from exc
+    except OSError as exc:
+        rclpy.logging.get_logger('recorder').error(f'cannot record: {exc}')
+        raise SystemExit(1) from exc
 
 
 def main(argv=None) -> int:
-    args = sys.argv if argv is None else argv
-    # rclpy's signal handlers are not installed: ours only set a flag, so a signal can never
-    # interrupt a write in the middle (see the module docstring).
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:   # rclpy raises RCLError for unparsable --ros-args
-        print(f'recorder: refusing to start: bad ROS arguments: {exc}', file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    received: list[str] = []
-
-    def on_signal(signum, _frame):
-        received.append(signal.Signals(signum).name)
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        try:
-            node = RecorderNode()
-        except ConfigurationError as exc:
-            rclpy.logging.get_logger('recorder').error(f'refusing to start: {exc}')
-            return 2
-        except OSError as exc:
-            rclpy.logging.get_logger('recorder').error(f'cannot record: {exc}')
-            return 1
-        executor = _make_executor(node.executor_kind, node.get_logger())
-        executor.add_node(node)
-        try:
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except Exception as exc:    # e.g. OSError: disk full; the file is still closed below
-            node.get_logger().error(f'recording to {node.output_path} failed: '
-                                    f'{type(exc).__name__}: {exc}')
-            code = 1
-        try:
-            executor.remove_node(node)
-        except Exception:
-            pass
-    finally:
-        if node is not None:
-            counts = node.close()
-            total = sum(counts.values())
-            why = f' ({received[0]})' if received else ''
-            node.get_logger().info(
-                f'stopped{why}; closed {node.output_path}: {total} messages'
-                + ''.join(f'\n  {topic}: {n}' for topic, n in sorted(counts.items())))
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return code
+    return ri.run_node(make_node, sys.argv if argv is None else argv)
 
 
 if __name__ == '__main__':

@@ -209,11 +209,14 @@ class RosGraph:
 
     # ------------------------------------------------------------------ child processes
     def start(self, package: str, executable: str, params: dict | None = None, *,
-              name: str | None = None, ros_args=(), args=(), namespace: str = NAMESPACE
-              ) -> NodeProcess:
+              name: str | None = None, ros_args=(), args=(),
+              namespace: str | None = NAMESPACE) -> NodeProcess:
+        """Start an installed executable; namespace=None passes no `__ns` remap (and, with
+        no params and ros_args, no --ros-args at all: the node as `ros2 run` starts it)."""
         path = executable_path(package, executable)
-        argv = [path, *args, '--ros-args', '-r', f'__ns:={namespace}', *param_args(params),
-                *ros_args]
+        remap = ['-r', f'__ns:={namespace}'] if namespace is not None else []
+        ros = [*remap, *param_args(params), *ros_args]
+        argv = [path, *args, *(['--ros-args', *ros] if ros else [])]
         name = name or executable
         log = self.tmp_path / f'{name}.{len(self.children)}.log'
         child = NodeProcess(name, argv, log, self.env)

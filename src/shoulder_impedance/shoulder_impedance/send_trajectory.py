@@ -44,12 +44,14 @@ def build_message(waypoints):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog='send_trajectory', description=__doc__.split('\n')[1])
+    ap = argparse.ArgumentParser(prog='send_trajectory', description=__doc__.split('\n')[1],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument('waypoints', nargs='+', type=parse_waypoint,
                     help='theta_x,theta_y,theta_z@time_from_start (rad, s)')
-    ap.add_argument('--namespace', default='/shoulder')
+    ap.add_argument('--namespace', default=contract.DEFAULT_NAMESPACE,
+                    help='namespace of the controller (the nodes\' default namespace)')
     ap.add_argument('--wait', type=float, default=10.0,
-                    help='seconds to wait for a controller (default %(default)s)')
+                    help='seconds to wait for a controller')
     args, ros_args = ap.parse_known_args(argv if argv is not None else sys.argv[1:])
     times = [t for _, t in args.waypoints]
     if any(b <= a for a, b in zip(times, times[1:])):

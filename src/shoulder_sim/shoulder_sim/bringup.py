@@ -7,16 +7,35 @@ until every expected publisher and subscriber is matched, sends the scenario's r
 starts simulation time (plant service sim/start), prints progress, and when the plant reports
 the end of the scenario stops every child (SIGINT, then SIGTERM, then SIGKILL after timeouts).
 If a child dies, it stops the rest and exits non-zero naming it. Then it writes the report.
+
+Namespace: every child and bringup's own monitor node run in --namespace (default
+contract.DEFAULT_NAMESPACE, /shoulder).
+
+DDS discovery: a simulation run (with the plant) uses an isolated domain with localhost
+discovery (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, no static peers), so that simulations of
+several users on one network or machine never join each other's graphs. Its ROS_DOMAIN_ID is
+--domain-id if given, else the first free id of DOMAIN_RANGE from a start derived from the
+process id, reserved for the run with an exclusive flock on
+<TMPDIR>/shoulder_test_domains/<id>.lock (the same locks the test helpers take, so a bringup and
+a test run never share a domain). The domain is printed. Hardware mode (--no-plant) keeps the
+environment's discovery settings, which a driver on another machine needs, and prints them
+(--domain-id N also selects domain N with localhost discovery there).
+
+Exit codes: 0 success, 1 a run error (a child died, no connection, timeout), 2 bad arguments or
+scenario, 3 the report failed or judged the run FAIL, 130 / 128 + signal when interrupted.
 """
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
+import math
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from dataclasses import dataclass, field
 
@@ -25,12 +44,78 @@ import yaml
 from shoulder_kinematics import contract
 from shoulder_sim.scenario import ScenarioError, load_scenario
 
-NAMESPACE = '/shoulder'
 STOP_TIMEOUTS = (5.0, 3.0)     # wall s after SIGINT, then after SIGTERM, before SIGKILL
+
+
+# ROS_DOMAIN_IDs a simulation run may pick: 1..101 (0 is everyone's default; above 101 the
+# DDS ports of a domain can fall into Linux's ephemeral port range, see the ROS 2 docs
+# "The ROS_DOMAIN_ID").
+DOMAIN_RANGE = range(1, 102)
+DOMAIN_LOCK_DIR = os.path.join(os.environ.get('TMPDIR', '/tmp'), 'shoulder_test_domains')
+DISCOVERY_VARIABLES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                       'ROS_LOCALHOST_ONLY')
 
 
 class BringupError(RuntimeError):
     pass
+
+
+def allocate_domain_id(candidates=DOMAIN_RANGE, lock_dir: str = DOMAIN_LOCK_DIR):
+    """(domain id, open lock file): the first id of `candidates`, from a start derived from
+    the pid, whose lock file this process can flock exclusively. The id is reserved until the
+    file is closed (or the process ends)."""
+    ids = list(candidates)
+    os.makedirs(lock_dir, exist_ok=True)
+    start = (os.getpid() * 7919) % len(ids)
+    for i in range(len(ids)):
+        domain = ids[(start + i) % len(ids)]
+        fh = open(os.path.join(lock_dir, f'{domain}.lock'), 'a')
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    raise BringupError(f'no free ROS_DOMAIN_ID in {ids[0]}..{ids[-1]} (all locked in '
+                       f'{lock_dir}); pass --domain-id N')
+
+
+def isolated_env(env: dict, domain_id: int) -> dict:
+    """env with an isolated domain: ROS_DOMAIN_ID, localhost discovery, no static peers."""
+    env = dict(env)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env.pop('ROS_LOCALHOST_ONLY', None)      # deprecated in Jazzy; the range replaces it
+    return env
+
+
+def discovery_settings(env: dict) -> str:
+    """The discovery variables of env as one line (unset ones with what ROS then uses)."""
+    defaults = {'ROS_DOMAIN_ID': 'unset: 0', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'unset: SUBNET',
+                'ROS_STATIC_PEERS': 'unset', 'ROS_LOCALHOST_ONLY': 'unset'}
+    return ', '.join(f'{k}={env[k]}' if env.get(k) else f'{k} ({defaults[k]})'
+                     for k in DISCOVERY_VARIABLES)
+
+
+def json_value(v):
+    """A diagnostics value (always a string) as the number or bool it spells, else as is."""
+    if not isinstance(v, str):
+        return v
+    if v in ('True', 'False', 'true', 'false'):
+        return v in ('True', 'true')
+    for kind in (int, float):
+        try:
+            x = kind(v)
+        except ValueError:
+            continue
+        return x if math.isfinite(x) else v     # nan, inf stay strings: JSON has no NaN
+    return v
+
+
+def node_name(name: str, namespace: str) -> str:
+    """The fully qualified name of node `name` in `namespace`."""
+    return contract.resolve(name, namespace)
 
 
 def executable(package: str, name: str) -> str:
@@ -116,39 +201,84 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
     }
     common = {'use_sim_time': use_sim_time}
     params = {
-        f'{NAMESPACE}/plant': {'ros__parameters': plant},
-        f'{NAMESPACE}/fk_estimator': {'ros__parameters': dict(common)},
-        f'{NAMESPACE}/impedance_controller': {'ros__parameters': {**common, **controller}},
-        f'{NAMESPACE}/recorder': {'ros__parameters': {**common,
-                                                      'output_path': os.path.abspath(
-                                                          os.path.join(args.output_dir,
-                                                                       'recording.mcap'))}},
+        node_name('plant', args.namespace): {'ros__parameters': plant},
+        node_name('fk_estimator', args.namespace): {'ros__parameters': dict(common)},
+        node_name('impedance_controller', args.namespace): {
+            'ros__parameters': {**common, **controller}},
+        node_name('recorder', args.namespace): {
+            'ros__parameters': {**common, 'output_path': os.path.abspath(
+                os.path.join(args.output_dir, 'recording.mcap'))}},
     }
     return params
 
 
+def scenario_descriptions() -> list[tuple[str, str]]:
+    """(name, description) of every installed scenario."""
+    from shoulder_sim.scenario import list_scenarios
+    out = []
+    for name in list_scenarios():
+        try:
+            description = ' '.join(load_scenario(name).description.split())
+        except (ScenarioError, ValueError) as exc:
+            description = f'(cannot be loaded: {exc})'
+        out.append((name, description))
+    return out
+
+
+def _namespace(text: str) -> str:
+    import re
+    if not re.fullmatch(r'/|(/[A-Za-z_][A-Za-z0-9_]*)+', text):
+        raise argparse.ArgumentTypeError(
+            f'{text!r}: expected an absolute ROS namespace such as /shoulder')
+    return text
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows '(default: X)' for options that have a default value; flags (False) and options
+    whose help says what their absence means (None) are left alone."""
+
+    def _get_help_string(self, action):
+        if action.default is None or isinstance(action.default, bool):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def parse_args(argv):
-    ap = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(
+        prog='bringup', description=__doc__.split('\n')[0],
+        formatter_class=_HelpFormatter,
+        epilog='Simulation runs use an isolated DDS domain with localhost discovery (printed '
+               'at start); --no-plant uses and prints the environment\'s ROS_DOMAIN_ID and '
+               'ROS_AUTOMATIC_DISCOVERY_RANGE. --list-scenarios shows the installed scenarios.')
     ap.add_argument('--scenario', default='contact_release',
-                    help='installed scenario name or a scenario YAML file (default: %(default)s)')
+                    help='installed scenario name or a scenario YAML file')
+    ap.add_argument('--list-scenarios', action='store_true',
+                    help='print the installed scenarios with their description and exit')
     ap.add_argument('--duration', type=float, default=None,
                     help='simulated seconds (default: the scenario\'s duration)')
-    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                    help='lockstep: the plant waits for each command; realtime: wall-clock '
+                         'timer')
     ap.add_argument('--rate', type=float, default=None,
                     help='control rate [Hz] (default: the scenario\'s control_rate_hz)')
     ap.add_argument('--output-dir', default=None,
-                    help='where the recording, logs, figures and summary go (default: out/<scenario>)')
+                    help='where the recording, logs, figures and summary go (default: '
+                         'out/<scenario>)')
+    ap.add_argument('--namespace', type=_namespace, default=contract.DEFAULT_NAMESPACE,
+                    help='ROS namespace of every node (and of the contract topics)')
     ap.add_argument('--no-plant', action='store_true',
                     help='hardware mode: start only the estimator and controller (and recorder) '
                          'and wait for a driver on the plant\'s side of the contract')
     ap.add_argument('--domain-id', type=int, default=None,
-                    help='run in this isolated DDS domain (ROS_DOMAIN_ID, localhost discovery)')
+                    help='run in this DDS domain (ROS_DOMAIN_ID) with localhost discovery '
+                         '(default: a simulation picks a free isolated domain, --no-plant '
+                         'uses the environment\'s)')
     ap.add_argument('--params-file', default=None,
                     help='extra ROS parameters YAML passed to every node after the generated one')
     ap.add_argument('--no-record', action='store_true', help='do not start the recorder')
     ap.add_argument('--no-report', action='store_true', help='do not write figures and summary')
     ap.add_argument('--connect-timeout', type=float, default=30.0,
-                    help='wall seconds to wait for the graph to connect (default: %(default)s)')
+                    help='wall seconds to wait for the graph to connect')
     ap.add_argument('--wall-timeout', type=float, default=0.0,
                     help='give up after this many wall seconds (0: no limit)')
     a = ap.parse_args(argv)
@@ -164,7 +294,7 @@ def parse_args(argv):
 class Monitor:
     """bringup's own rclpy node: graph checks, the reference, start, progress."""
 
-    def __init__(self):
+    def __init__(self, namespace: str = contract.DEFAULT_NAMESPACE):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
@@ -174,7 +304,7 @@ class Monitor:
         from shoulder_kinematics import ros_interface as ri
         self.rclpy = rclpy
         self.ri = ri
-        rclpy.init(args=['--ros-args', '-r', f'__ns:={NAMESPACE}'],
+        rclpy.init(args=['--ros-args', '-r', f'__ns:={namespace}'],
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = Node('bringup')
         self.pub_ref = self.node.create_publisher(JointTrajectory, contract.REFERENCE, ri.REFERENCE_QOS)
@@ -239,6 +369,16 @@ class Monitor:
 
 def run(argv=None) -> int:
     args = parse_args(argv)
+    if args.list_scenarios:
+        try:
+            for name, description in scenario_descriptions():
+                print(name)
+                print(textwrap.fill(description, width=92, initial_indent='    ',
+                                    subsequent_indent='    '))
+        except ScenarioError as exc:
+            print(f'bringup: {exc}', file=sys.stderr)
+            return 2
+        return 0
     try:
         from shoulder_description import load_parameters
         limits = load_parameters().angle_limits
@@ -258,13 +398,31 @@ def run(argv=None) -> int:
         yaml.safe_dump(node_parameters(scenario, args, use_sim_time), f, sort_keys=False)
 
     env = dict(os.environ)
+    domain_lock = None
     if args.domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(args.domain_id)
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+        env = isolated_env(env, args.domain_id)
+        discovery = f'ROS_DOMAIN_ID={args.domain_id} (--domain-id), localhost discovery'
+    elif not args.no_plant:
+        try:
+            domain, domain_lock = allocate_domain_id()
+        except (BringupError, OSError) as exc:
+            print(f'bringup: {exc}', file=sys.stderr)
+            return 2
+        env = isolated_env(env, domain)
+        discovery = (f'isolated ROS_DOMAIN_ID={domain} (free, reserved in {DOMAIN_LOCK_DIR}), '
+                     'localhost discovery; to watch: ROS_DOMAIN_ID='
+                     f'{domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic list')
+    else:
+        discovery = 'hardware mode, from the environment: ' + discovery_settings(env)
+    # bringup's own monitor node (this process) joins the same domain
+    for k in DISCOVERY_VARIABLES:
+        if k in env:
+            os.environ[k] = env[k]
+        else:
+            os.environ.pop(k, None)
     env.setdefault('PYTHONUNBUFFERED', '1')
 
-    ros_args = ['--ros-args', '-r', f'__ns:={NAMESPACE}', '--params-file', params_path]
+    ros_args = ['--ros-args', '-r', f'__ns:={args.namespace}', '--params-file', params_path]
     if args.params_file:
         ros_args += ['--params-file', os.path.abspath(args.params_file)]
     nodes = [('fk_estimator', 'shoulder_kinematics', 'fk_estimator'),
@@ -278,6 +436,8 @@ def run(argv=None) -> int:
                     for n, pkg, exe in nodes]
     except BringupError as exc:
         print(f'bringup: {exc}', file=sys.stderr)
+        if domain_lock is not None:
+            domain_lock.close()
         return 2
 
     stop_requested = []
@@ -291,12 +451,13 @@ def run(argv=None) -> int:
     t_wall0 = time.monotonic()
     try:
         print(f'bringup: scenario {scenario.name} ({scenario.source_file}), {args.mode}, '
-              f'{args.rate:g} Hz, {args.duration:g} s simulated, ROS_DOMAIN_ID='
-              f'{env.get("ROS_DOMAIN_ID", "0")}, output {out}', flush=True)
+              f'{args.rate:g} Hz, {args.duration:g} s simulated, namespace {args.namespace}, '
+              f'output {out}', flush=True)
+        print(f'bringup: DDS: {discovery}', flush=True)
         for c in children:
             c.start(env)
             print(f'bringup: started {c.name} (pid {c.proc.pid}), log {c.log_path}', flush=True)
-        monitor = Monitor()   # wall time: it only watches and starts
+        monitor = Monitor(args.namespace)   # wall time: it only watches and starts
         ri = monitor.ri
         rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
         expect = {contract.ACTUATOR_STATES: (1, 2 + rec), contract.PLATFORM_STATE: (1, 1 + rec),
@@ -308,7 +469,8 @@ def run(argv=None) -> int:
             expect[contract.CLOCK] = (1, 2 + rec)    # estimator, controller (sim time), recorder
         if args.no_plant:
             print('bringup: hardware mode: waiting for a driver publishing '
-                  f'{NAMESPACE}/{contract.ACTUATOR_STATES} and {NAMESPACE}/{contract.EXTERNAL_TORQUE}', flush=True)
+                  f'{contract.resolve(contract.ACTUATOR_STATES, args.namespace)} and '
+                  f'{contract.resolve(contract.EXTERNAL_TORQUE, args.namespace)}', flush=True)
         deadline = time.monotonic() + args.connect_timeout
         missing = ['(not checked yet)']
         while missing:
@@ -327,7 +489,7 @@ def run(argv=None) -> int:
         print('bringup: graph connected', flush=True)
         monitor.send_reference(scenario)
         # wait until the controller says it has the reference
-        ctl = f'{NAMESPACE}/impedance_controller'
+        ctl = node_name('impedance_controller', args.namespace)
         deadline = time.monotonic() + 10.0
         while 'reference' not in monitor.diag.get(ctl, {}).get('_message', ''):
             if time.monotonic() > deadline:
@@ -336,7 +498,7 @@ def run(argv=None) -> int:
         print(f'bringup: controller: {monitor.diag[ctl]["_message"]}', flush=True)
         if not args.no_plant:
             print(f'bringup: {monitor.start_simulation(10.0)}', flush=True)
-        plant_key = f'{NAMESPACE}/plant'
+        plant_key = node_name('plant', args.namespace)
         last_print = 0.0
         while True:
             if stop_requested:
@@ -363,8 +525,12 @@ def run(argv=None) -> int:
                       f'{d["real_time_factor"]}, late {d["late"]}, latency median '
                       f'{d["latency_median_ms"]} ms', flush=True)
                 with open(os.path.join(out, 'run.json'), 'w') as f:
-                    json.dump({'scenario': scenario.name, 'mode': args.mode, 'rate_hz': args.rate,
-                               'plant': d}, f, indent=2)
+                    json.dump({'scenario': scenario.name, 'mode': args.mode,
+                               'rate_hz': float(args.rate), 'duration': float(args.duration),
+                               'namespace': args.namespace,
+                               'ros_domain_id': json_value(env.get('ROS_DOMAIN_ID', '0')),
+                               'plant': {k: json_value(v) for k, v in d.items()}},
+                              f, indent=2)
                 break
             if args.wall_timeout and now - t_wall0 > args.wall_timeout:
                 raise BringupError(f'wall timeout of {args.wall_timeout:g} s reached')
@@ -377,6 +543,8 @@ def run(argv=None) -> int:
         if monitor is not None:
             monitor.close()
         stop_all(children)
+        if domain_lock is not None:
+            domain_lock.close()
         for s, h in old.items():
             signal.signal(s, h)
         print('bringup: all nodes stopped', flush=True)

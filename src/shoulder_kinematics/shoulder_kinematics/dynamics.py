@@ -25,7 +25,7 @@ import numpy as np
 from shoulder_description import ShoulderParameters
 from shoulder_kinematics.kinematics import ShoulderKinematics
 from shoulder_kinematics.rotation import (body_rate_matrix, body_rate_matrix_dot,
-                                          rotation_matrix)
+                                          rotation_entries, rotation_matrix)
 
 
 class ShoulderDynamics:
@@ -84,9 +84,7 @@ class ShoulderDynamics:
         v = np.array([hx, cx * hy - sx * hz, e3x * hx + e3y * hy + e3z * hz])
         # gravity: g_body = R^T g, tau_body = (m c) x g_body, G = -E_b^T tau_body
         gx, gy, gz = self._g_list
-        r00, r01, r02 = cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx
-        r10, r11, r12 = sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx
-        r20, r21, r22 = -sy, cy * sx, cy * cx
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(cx, sx, cy, sy, cz, sz)
         gbx = r00 * gx + r10 * gy + r20 * gz
         gby = r01 * gx + r11 * gy + r21 * gz
         gbz = r02 * gx + r12 * gy + r22 * gz

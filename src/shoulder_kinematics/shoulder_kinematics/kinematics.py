@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shoulder_description import ShoulderParameters
+from shoulder_kinematics.rotation import rotation_entries
 
 
 class KinematicsError(ValueError):
@@ -83,12 +84,9 @@ class ShoulderKinematics:
     # ------------------------------------------------------------------ inverse kinematics
     @staticmethod
     def _rot(tx: float, ty: float, tz: float):
-        cx, sx = math.cos(tx), math.sin(tx)
-        cy, sy = math.cos(ty), math.sin(ty)
-        cz, sz = math.cos(tz), math.sin(tz)
-        return (cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
-                sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
-                -sy, cy * sx, cy * cx)
+        """R (row-major tuple), rotation.rotation_entries."""
+        return rotation_entries(math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty),
+                                math.cos(tz), math.sin(tz))
 
     def _limbs(self, tx: float, ty: float, tz: float):
         """b_i and L_i as float tuples, plus R (row-major)."""
@@ -111,19 +109,9 @@ class ShoulderKinematics:
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         if th.shape[-1] != 3:
             raise ValueError(f'thetas must have shape (N, 3), got {th.shape}')
-        cx, sx = np.cos(th[:, 0]), np.sin(th[:, 0])
-        cy, sy = np.cos(th[:, 1]), np.sin(th[:, 1])
-        cz, sz = np.cos(th[:, 2]), np.sin(th[:, 2])
-        r = np.empty((th.shape[0], 3, 3))
-        r[:, 0, 0] = cz * cy
-        r[:, 0, 1] = cz * sy * sx - sz * cx
-        r[:, 0, 2] = cz * sy * cx + sz * sx
-        r[:, 1, 0] = sz * cy
-        r[:, 1, 1] = sz * sy * sx + cz * cx
-        r[:, 1, 2] = sz * sy * cx - cz * sx
-        r[:, 2, 0] = -sy
-        r[:, 2, 1] = cy * sx
-        r[:, 2, 2] = cy * cx
+        c, s = np.cos(th), np.sin(th)
+        r = np.stack(rotation_entries(c[:, 0], s[:, 0], c[:, 1], s[:, 1], c[:, 2], s[:, 2]),
+                     axis=-1).reshape(-1, 3, 3)
         b = np.einsum('njk,ik->nij', r, self._u_np)          # (N, 4, 3)
         return np.linalg.norm(b - self._a_np[None, :, :], axis=2)
 
@@ -134,13 +122,10 @@ class ShoulderKinematics:
         Uses the structure of seed eqs. 5-6: base points lie in z = 0 (so
         b x s = (a x b) / l) and the moving points have no x part.
         """
-        cx, sx = math.cos(tx), math.sin(tx)
-        cy, sy = math.cos(ty), math.sin(ty)
         cz, sz = math.cos(tz), math.sin(tz)
         # columns 2 and 3 of R; the first column of R is also the first column of E(theta)
-        r01, r11, r21 = cz * sy * sx - sz * cx, sz * sy * sx + cz * cx, cy * sx
-        r02, r12, r22 = cz * sy * cx + sz * sx, sz * sy * cx - cz * sx, cy * cx
-        e0, e1, e2 = cz * cy, sz * cy, -sy
+        e0, r01, r02, e1, r11, r12, e2, r21, r22 = rotation_entries(
+            math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty), cz, sz)
         ls, jw, jt = [], [], []
         for (ax, ay), (uy, uz) in self._au:
             bx = r01 * uy + r02 * uz
@@ -246,12 +231,9 @@ class ShoulderKinematics:
         third faster than calling _jacobians and summing its lists (the FK tests cover this
         copy, the Jacobian tests the other).
         """
-        cx, sx = math.cos(tx), math.sin(tx)
-        cy, sy = math.cos(ty), math.sin(ty)
         cz, sz = math.cos(tz), math.sin(tz)
-        r01, r11, r21 = cz * sy * sx - sz * cx, sz * sy * sx + cz * cx, cy * sx
-        r02, r12, r22 = cz * sy * cx + sz * sx, sz * sy * cx - cz * sx, cy * cx
-        e0, e1, e2 = cz * cy, sz * cy, -sy
+        e0, r01, r02, e1, r11, r12, e2, r21, r22 = rotation_entries(
+            math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty), cz, sz)
         a11 = a12 = a13 = a22 = a23 = a33 = g1 = g2 = g3 = 0.0
         rows = []
         for ((ax, ay), (uy, uz)), lm in zip(self._au, ls):

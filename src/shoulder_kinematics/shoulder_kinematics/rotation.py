@@ -19,17 +19,27 @@ import numpy as np
 AXES = ('theta_x', 'theta_y', 'theta_z')
 
 
+def rotation_entries(cx, sx, cy, sy, cz, sz):
+    """The nine entries of R = Rz(theta_z) Ry(theta_y) Rx(theta_x) (seed eq. 2), row-major,
+    from the cosines and sines of the three angles.
+
+    The one definition of the convention: rotation_matrix, the kinematics (IK, batched IK,
+    Jacobians, FK's normal equations) and the dynamics' gravity term call it; there is no
+    inline copy (calling it costs FK nothing measurable: _normal_equations 3.6-3.9 us against
+    3.7-4.1 us with the entries written out, same process, interleaved runs).
+    test_rotation_definition checks every user against it. Works on floats and, element-wise,
+    on numpy arrays (the batched IK).
+    """
+    return (cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
+            sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
+            -sy, cy * sx, cy * cx)
+
+
 def rotation_matrix(theta) -> np.ndarray:
-    """R = Rz(theta_z) Ry(theta_y) Rx(theta_x) (seed eq. 2)."""
+    """R = Rz(theta_z) Ry(theta_y) Rx(theta_x) (seed eq. 2), 3x3."""
     tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
-    cx, sx = math.cos(tx), math.sin(tx)
-    cy, sy = math.cos(ty), math.sin(ty)
-    cz, sz = math.cos(tz), math.sin(tz)
-    return np.array([
-        [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
-        [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
-        [-sy, cy * sx, cy * cx],
-    ])
+    return np.array(rotation_entries(math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty),
+                                     math.cos(tz), math.sin(tz))).reshape(3, 3)
 
 
 def angles_from_rotation(r) -> np.ndarray:

@@ -6,8 +6,10 @@ internal load between the four cylinders) and n spans the null space of J^T (int
 forces that produce no torque).
 
 Choice: the minimum-norm solution. Only if it exceeds the actuators' force limits is alpha
-chosen to minimise the largest |F_i| (which still realises tau exactly); if even that exceeds
-the limits, the forces are clipped and the result is flagged as saturated.
+chosen, among the alphas that keep every force within the limits, to minimise the largest
+|F_i| (which still realises tau exactly): an exact one-dimensional minimax (minimax_shift);
+if no alpha keeps every force within the limits, the forces are clipped and the result is
+flagged as saturated.
 """
 from __future__ import annotations
 
@@ -18,6 +20,37 @@ import numpy as np
 
 from shoulder_kinematics.dynamics import solve_spd3
 from shoulder_kinematics.kinematics import ShoulderKinematics
+
+
+def minimax_shift(f0, n, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """The alpha in [lo, hi] that minimises max_i |f0_i + alpha n_i|, exactly.
+
+    g(alpha) = max_i |f0_i + alpha n_i| is the upper envelope of the 2m lines +-(f0_i +
+    alpha n_i): convex and piecewise linear, so its minimum over [lo, hi] lies at a vertex of
+    the envelope (where two of the lines cross) or at an end of the interval. Every crossing
+    inside [lo, hi] and both finite ends are evaluated and the best is returned (O(m^2) for m
+    forces: 28 crossings for four actuators). This is the linear program
+    min t s.t. -t <= f0_i + alpha n_i <= t, lo <= alpha <= hi, solved by enumerating its
+    vertices. Requires lo <= hi (ValueError otherwise).
+    """
+    f0 = np.asarray(f0, dtype=float)
+    n = np.asarray(n, dtype=float)
+    if not lo <= hi:
+        raise ValueError(f'empty interval [{lo}, {hi}]')
+    slope = np.concatenate([n, -n])
+    icept = np.concatenate([f0, -f0])
+    i, j = np.triu_indices(slope.size, k=1)
+    ds = slope[i] - slope[j]
+    ok = ds != 0.0
+    cand = (icept[j][ok] - icept[i][ok]) / ds[ok]
+    cand = cand[(cand >= lo) & (cand <= hi)]
+    ends = [x for x in (lo, hi) if math.isfinite(x)]
+    cand = np.concatenate([cand, ends])
+    if cand.size == 0:
+        # no crossing and no finite end: every slope is 0 (n = 0), g is constant
+        return float(min(max(0.0, lo), hi))
+    peak = np.abs(f0[None, :] + cand[:, None] * n[None, :]).max(axis=1)
+    return float(cand[int(np.argmin(peak))])
 
 
 @dataclass(frozen=True)
@@ -56,10 +89,8 @@ class ForceDistribution:
             lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
         if lo <= hi and all(self.f_min <= fi <= self.f_max for fi, ni in zip(f0, n)
                             if abs(ni) < 1e-12):
-            # inside the feasible interval pick the alpha with the smallest peak force
-            cand = np.linspace(lo, hi, 65)
-            peak = np.abs(f0[None, :] + cand[:, None] * n[None, :]).max(axis=1)
-            alpha = cand[int(np.argmin(peak))]
+            # inside the feasible interval: the alpha with the smallest peak force (exact)
+            alpha = minimax_shift(f0, n, lo, hi)
             return Distribution(np.clip(f0 + alpha * n, self.f_min, self.f_max), False, True)
         return Distribution(np.clip(f0, self.f_min, self.f_max), True, False)
 

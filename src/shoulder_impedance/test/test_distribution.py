@@ -1,7 +1,8 @@
 """shoulder_impedance.distribution: tau = (dl/dtheta)^T F over four redundant actuators.
 
 References computed here: the minimum-norm solution from numpy.linalg.lstsq and pinv, the
-exact minimax shift along the null space from the breakpoints of max_i |F0_i + alpha n_i|,
+exact minimax shift along the null space from the breakpoints of max_i |F0_i + alpha n_i| and a
+dense brute-force search,
 and the first-order force lag simulated with its exact solution.
 """
 from __future__ import annotations
@@ -15,7 +16,8 @@ import pytest
 
 from shoulder_description import load_parameters
 from shoulder_kinematics.kinematics import ShoulderKinematics
-from shoulder_impedance.distribution import Distribution, ForceDistribution, ForceLagCompensation
+from shoulder_impedance.distribution import (Distribution, ForceDistribution, ForceLagCompensation,
+                                             minimax_shift)
 
 YAML = Path(__file__).resolve().parents[2] / 'shoulder_description' / 'config' / \
     'hydraulic_shoulder.yaml'
@@ -149,16 +151,90 @@ def test_distribute_uses_null_space_when_min_norm_exceeds_limits(kin, kind):
     # the result is F0 + alpha n
     alpha = float((d.forces - f0) @ n)
     np.testing.assert_allclose(d.forces, f0 + alpha * n, rtol=0, atol=1e-9 * np.abs(f0).max())
-    # alpha is within the feasible interval, and the peak force is the smallest the 65-point grid
-    # over that interval can reach: within max|n_i| * (half a grid step) of the exact minimax
+    # alpha is within the feasible interval, and the peak force is the exact constrained
+    # minimax (the convex peak's free optimum projected onto the interval)
     a_lo, a_hi = _alpha_interval(f0, n, lo, hi)
     assert a_lo - 1e-9 <= alpha <= a_hi + 1e-9
     opt_free, a_opt = _exact_minimax(f0, n)
     a_star = min(max(a_opt, a_lo), a_hi)          # convex peak: constrained optimum
     opt = float(np.abs(f0 + a_star * n).max())
     assert opt >= opt_free - 1e-9
-    grid_bound = np.abs(n).max() * 0.5 * (a_hi - a_lo) / 64.0
-    assert np.abs(d.forces).max() <= opt + grid_bound + 1e-9
+    # rounding of a few products of forces of this size
+    tol = 1e-12 * float(np.abs(f0).max())
+    assert abs(np.abs(d.forces).max() - opt) <= tol
+
+
+# ---------------------------------------------------------------------------- exact minimax
+def _peak(f0, n, alpha):
+    return np.abs(np.asarray(f0)[None, :] + np.atleast_1d(alpha)[:, None]
+                  * np.asarray(n)[None, :]).max(axis=1)
+
+
+def _minimax_cases(count=200, seed=11):
+    """Random f0, unit n (some entries zero) and intervals: infinite, one-sided, narrow."""
+    rng = np.random.default_rng(seed)
+    for k in range(count):
+        f0 = rng.normal(0.0, 300.0, 4)
+        n = rng.normal(0.0, 1.0, 4)
+        if k % 5 == 0:
+            n[rng.integers(4)] = 0.0
+        n /= np.linalg.norm(n)
+        kind = k % 4
+        if kind == 0:
+            lo, hi = -math.inf, math.inf
+        elif kind == 1:
+            lo, hi = sorted(rng.uniform(-800.0, 800.0, 2))
+        elif kind == 2:
+            lo, hi = rng.uniform(-800.0, 800.0), math.inf
+        else:
+            c = rng.uniform(-800.0, 800.0)
+            lo, hi = c, c + rng.uniform(0.0, 5.0)
+        yield f0, n, float(lo), float(hi)
+
+
+def test_minimax_shift_is_exact_against_a_dense_search():
+    """The exact answer is never worse than a brute-force search of 400001 points (nor than
+    the 65-point grid it replaces), and the search, whose error is at most max|n_i| times half
+    its step (the peak is max|n_i|-Lipschitz in alpha), never beats it by more."""
+    worse_grid = 0
+    for f0, n, lo, hi in _minimax_cases():
+        alpha = minimax_shift(f0, n, lo, hi)
+        assert lo <= alpha <= hi
+        exact = float(_peak(f0, n, alpha)[0])
+        # search window: the interval cut to |alpha| <= reach. Beyond reach the peak exceeds
+        # its value at 0 (|f0_i + alpha n_i| >= |alpha| |n_i| - |f0|_inf with the largest
+        # |n_i|), so there the convex peak only grows away from 0
+        reach = 2.0 * float(np.abs(f0).max()) / float(np.abs(n).max())
+        a, b = max(lo, -reach), min(hi, reach)
+        if a > b:       # the whole interval lies beyond: the optimum is its near end
+            a = b = lo if lo > reach else hi
+        dense = np.linspace(a, b, 400001)
+        best = float(_peak(f0, n, dense).min())
+        step = (b - a) / 400000
+        tol = 1e-12 * float(np.abs(f0).max())
+        assert exact <= best + tol, (f0, n, lo, hi, exact, best)
+        assert exact >= best - np.abs(n).max() * 0.5 * step - tol, (exact, best)
+        # the previous method: the best of 65 points over a finite interval
+        if math.isfinite(lo) and math.isfinite(hi):
+            grid = float(_peak(f0, n, np.linspace(lo, hi, 65)).min())
+            assert exact <= grid + tol
+            worse_grid += grid > exact + 1e-6
+        if math.isinf(lo) and math.isinf(hi):
+            ref, _ = _exact_minimax(f0, n)
+            assert abs(exact - ref) <= tol
+    assert worse_grid > 0        # the cases do exercise intervals the grid gets wrong
+
+
+def test_minimax_shift_degenerate_inputs():
+    f0 = np.array([3.0, -1.0, 2.0, 0.5])
+    assert minimax_shift(f0, np.zeros(4)) == 0.0
+    assert minimax_shift(f0, np.zeros(4), 2.0, 5.0) == 2.0
+    assert minimax_shift(f0, np.array([1.0, 0, 0, 0]), 7.0, 7.0) == 7.0
+    with pytest.raises(ValueError):
+        minimax_shift(f0, np.array([1.0, 0, 0, 0]), 1.0, 0.0)
+    # a single line through zero: the optimum is where it vanishes
+    alpha = minimax_shift(np.array([4.0, 0, 0, 0]), np.array([1.0, 0, 0, 0]))
+    assert alpha == -4.0
 
 
 def test_distribute_saturates_and_clips_when_nothing_fits(kin):

@@ -1,9 +1,8 @@
 """shoulder_impedance.distribution: tau = (dl/dtheta)^T F over four redundant actuators.
 
 References computed here: the minimum-norm solution from numpy.linalg.lstsq and pinv, the
-exact minimax shift along the null space from the breakpoints of max_i |F0_i + alpha n_i| and a
-dense brute-force search,
-and the first-order force lag simulated with its exact solution.
+exact minimax shift along the null space from the breakpoints of max_i |F0_i + alpha n_i| and
+a dense brute-force search, and the first-order force lag simulated with its exact solution.
 """
 from __future__ import annotations
 

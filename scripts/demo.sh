@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Build the workspace and run the contact_release scenario end to end.
 # Extra arguments are passed to bringup; results go to out/contact_release/.
+# bringup runs the simulation in an isolated DDS domain with localhost discovery (it prints
+# the ROS_DOMAIN_ID it picked; --domain-id N chooses one), so it never joins another graph.
 set -eo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

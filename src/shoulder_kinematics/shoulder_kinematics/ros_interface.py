@@ -1,6 +1,7 @@
 """rclpy helpers shared by the nodes: QoS profiles, parameter declaration, diagnostics, the
-spin loop. The contract itself (names, types, QoS as data, message checks) is
-`shoulder_kinematics.contract`, which imports no rclpy.
+spin loop (run_node: the default namespace, --help, signals, exit codes). The contract itself
+(names, types, QoS as data, message checks) is `shoulder_kinematics.contract`, which imports
+no rclpy.
 """
 from __future__ import annotations
 
@@ -72,6 +73,8 @@ def load_description(params_file: str):
 
 
 HELP_FLAGS = ('-h', '--help')
+EXECUTOR_DESCRIPTION = ('rclpy executor: events (rclpy.experimental.EventsExecutor, several times '
+                        'less overhead per message) or single_threaded')
 
 
 def ros_arguments(argv) -> list[str]:
@@ -193,10 +196,6 @@ def node_help(node_factory, prog: str) -> str:
         'discovery range. On a running node: ros2 param describe <node> <parameter>.',
         width=92, initial_indent='  ', subsequent_indent='  ')
     return '\n'.join(lines)
-
-
-EXECUTOR_DESCRIPTION = ('rclpy executor: events (rclpy.experimental.EventsExecutor, several times '
-                        'less overhead per message) or single_threaded')
 
 
 def run_node(node_factory, argv=None):

@@ -1,0 +1,62 @@
+"""ros_interface's command-line helpers (no node is started): the default-namespace remap,
+the --help switch and the parameter list read from a node's source. The node executables
+themselves are tested in shoulder_sim/test/test_default_namespace.py."""
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from shoulder_kinematics import contract
+from shoulder_kinematics import ros_interface as ri
+
+
+def test_default_namespace_rule_comes_after_the_users_arguments():
+    user = ['plant', '--ros-args', '-r', '__ns:=/other', '-p', 'rate_hz:=500.0']
+    args = ri.ros_arguments(user)
+    assert args[:len(user)] == user          # the user's rules first: rcl takes the first match
+    assert args[len(user):] == ['--ros-args', '-r', f'__ns:={contract.DEFAULT_NAMESPACE}']
+    assert ri.ros_arguments(['plant']) == ['plant', '--ros-args', '-r',
+                                           f'__ns:={contract.DEFAULT_NAMESPACE}']
+
+
+@pytest.mark.parametrize('argv,want', [
+    (['plant', '--help'], True),
+    (['plant', '-h'], True),
+    (['plant', '-h', '--ros-args', '-p', 'x:=1'], True),
+    (['plant'], False),
+    (['plant', '--ros-args', '-p', 'help:=1'], False),
+    (['plant', '--ros-args', '--help'], False),     # inside --ros-args: rcl's, not ours
+    (['--help'], False),                            # argv[0] is the program
+])
+def test_wants_help(argv, want):
+    assert ri.wants_help(argv) is want
+
+
+SOURCE = textwrap.dedent('''
+    DEFAULT_RATE = 250.0
+    TOPICS = ('a', 'b')
+
+    class N(Node):
+        def __init__(self):
+            super().__init__('n')
+            d = ri.declare
+            self.rate = d(self, 'rate_hz', DEFAULT_RATE, 'sample rate [Hz]',
+                          float_range_=(1.0, 10.0))
+            ri.declare(self, 'mode', 'lockstep', 'lockstep | realtime')
+            self.declare_parameter('topics', list(TOPICS), ParameterDescriptor(
+                description='what to record ' 'and more'))
+            self.declare_parameter('bare')
+            x = declare(self, 'flag', True, f'on {self.rate}')
+''')
+
+
+def test_declared_parameters_from_source_in_source_order():
+    got = ri.declared_parameters(SOURCE, {'DEFAULT_RATE': 250.0, 'TOPICS': ('a', 'b')})
+    assert got == [('rate_hz', '250.0', 'sample rate [Hz]'),
+                   ('mode', "'lockstep'", 'lockstep | realtime'),
+                   ('topics', "['a', 'b']", 'what to record and more'),
+                   ('bare', '(none)', ''),
+                   ('flag', 'True', "f'on {self.rate}'")]
+    # unknown names are shown as their source text
+    assert ri.declared_parameters(SOURCE)[0][1] == 'DEFAULT_RATE'

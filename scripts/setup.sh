@@ -49,7 +49,8 @@ have="$(py_version "$VENV/bin/python")" || die ".venv/bin/python does not run; r
     || die ".venv has Python $have, but $REQUIRED_PY is required: remove .venv and rerun (optionally with PYTHON=/path/to/python$REQUIRED_PY)."
 
 # --- 2. Python dependencies (only when the pins changed) -------------------
-want_stamp="$(cat requirements.txt constraints.txt | sha256sum | cut -d' ' -f1)"
+# comments do not count: a reworded comment must not force a reinstall
+want_stamp="$(grep -hv '^[[:space:]]*#' requirements.txt constraints.txt | sha256sum | cut -d' ' -f1)"
 have_stamp="$(cat "$STAMP" 2>/dev/null || true)"
 if [ "$want_stamp" != "$have_stamp" ]; then
     echo "setup.sh: installing Python dependencies (requirements.txt + constraints.txt) ..."

@@ -1,56 +1,36 @@
 """impedance_controller: the seed's impedance law -> four actuator forces (thin ROS adapter).
 
-For every platform_state sample (stamp t) it computes eqs. 19-20 (shoulder_impedance.law) with
-the reference sampled at t, the external torque received for t (the latest one not newer than
-t), distributes the torque over the four actuators (minimum norm), optionally pre-compensates
-the force loop with the measured forces of sample t, and publishes actuator_commands stamped t,
-then impedance_error and impedance_residual (eq. 21). Until a reference arrives it holds the
-orientation of the first sample it saw.
+Messages -> shoulder_impedance.controller.ControlLoop -> messages. Sample k is computed from the
+inputs of sample k: platform_state k, external_torque k and (with force_lag_compensation)
+actuator_states k, matched by exact header stamp (shoulder_impedance.sync). A sample whose
+input is missing waits up to `input_timeout` steady-clock seconds, or until a newer message on
+that topic shows it was lost; it is then computed with the documented fallback (torque: the
+newest older one, counted as torque_missing; forces: no compensation, counted as
+forces_missing), a throttled warning and a WARN on /diagnostics. For each computed sample it
+publishes actuator_commands, impedance_error and impedance_residual stamped with the sample.
 """
 from __future__ import annotations
 
+import math
 import sys
+import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensation
-from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
-from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
-from shoulder_impedance.trajectory import CubicTrajectory, TrajectoryError
+from shoulder_impedance import controller as ctl
+from shoulder_impedance.gains import GainError
+from shoulder_impedance.sync import SyncError
+from shoulder_impedance.trajectory import TrajectoryError
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
-from shoulder_kinematics.dynamics import ShoulderDynamics
-from shoulder_kinematics.rotation import generalized_from_base_torque
 
-
-def trajectory_from_msg(msg: JointTrajectory, start: float, current, angle_limits) -> CubicTrajectory:
-    """A CubicTrajectory in absolute time from a JointTrajectory; raises TrajectoryError."""
-    names = list(msg.joint_names)
-    if sorted(names) != sorted(contract.JOINT_NAMES) or len(names) != 3:
-        raise TrajectoryError(f'joint_names must be {list(contract.JOINT_NAMES)} (any order), got {names}')
-    if not msg.points:
-        raise TrajectoryError('no points')
-    times, pos, vel = [], [], []
-    for i, p in enumerate(msg.points):
-        try:
-            q = contract.ordered_values(names, p.positions, contract.JOINT_NAMES, f'points[{i}].positions')
-            v = (contract.ordered_values(names, p.velocities, contract.JOINT_NAMES, f'points[{i}].velocities')
-                 if len(p.velocities) else [0.0, 0.0, 0.0])
-        except contract.MessageError as exc:
-            raise TrajectoryError(str(exc)) from exc
-        times.append(start + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9)
-        pos.append(q)
-        vel.append(v)
-    if times[0] > start:
-        times.insert(0, start)
-        pos.insert(0, list(current))
-        vel.insert(0, [0.0, 0.0, 0.0])
-    return CubicTrajectory(times, pos, vel, angle_limits=angle_limits)
+# torque and forces may run ahead of the state (they skip the estimator): a few samples deep
+SYNC_INPUT_QOS = ri.qos_profile(contract.SYNC_INPUT_QOS)
 
 
 class ImpedanceControllerNode(Node):
@@ -70,205 +50,164 @@ class ImpedanceControllerNode(Node):
                    'desired_inertia. Give all three matrices or none')
         b_full = d(self, 'damping_matrix', [0.0], 'B_D as 9 row-major values [N m s/rad]')
         k_full = d(self, 'stiffness_matrix', [0.0], 'K_D as 9 row-major values [N m/rad]')
-        self.lag_comp_on = d(self, 'force_lag_compensation', True,
-                             'pre-compensate the first-order force loop with the measured forces')
+        lag_on = d(self, 'force_lag_compensation', True,
+                   'pre-compensate the first-order force loop with the measured forces '
+                   '(then actuator_states of each sample is a required input)')
         residual_cutoff = d(self, 'residual_filter_hz', 20.0,
                             'cutoff of the critically damped low-pass applied to e and tau_e '
                             'before the eq. 21 residual [Hz]; 0: raw finite differences',
                             float_range_=(0.0, 1000.0))
+        self.input_timeout = d(
+            self, 'input_timeout', 0.05,
+            'steady-clock seconds a sample waits for a required input of its stamp '
+            '(external_torque, actuator_states) before it is computed with the fallback; '
+            '0: never wait', float_range_=(0.0, 60.0))
         self.params = ri.load_description(params_file)
         try:
-            if len(m_full) == 9 or len(b_full) == 9 or len(k_full) == 9:
-                if not (len(m_full) == len(b_full) == len(k_full) == 9):
-                    raise GainError('inertia_matrix, damping_matrix and stiffness_matrix must '
-                                    'all have 9 values')
-                target = TargetImpedance(np.reshape(m_full, (3, 3)), np.reshape(b_full, (3, 3)),
-                                         np.reshape(k_full, (3, 3)))
-            else:
-                target = design_gains(hz_to_rad_s(wn_hz), zeta, m_d)
+            target = ctl.target_from_parameters(wn_hz, zeta, m_d, m_full, b_full, k_full)
         except GainError as exc:
             raise ri.fatal(self, f'invalid target impedance: {exc}')
-        self.target = target
-        self.dynamics = ShoulderDynamics(self.params)
-        self.law = ImpedanceLaw(self.dynamics, target,
-                                ForceDistribution(self.dynamics.kinematics, self.params.force_limits))
-        self.lag = ForceLagCompensation(self.params.force_time_constant, self.params.force_limits)
-        self.residual = ResidualMonitor(target, residual_cutoff)
+        self.controller = ctl.ImpedanceController(self.params, target,
+                                                  force_lag_compensation=lag_on,
+                                                  residual_filter_hz=residual_cutoff)
+        self.required = ctl.required_inputs(torque=True, forces=lag_on)
+        self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
+        self.gains = ctl.gains_json(target)
 
         self.pub_cmd = self.create_publisher(JointState, contract.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
         self.pub_err = self.create_publisher(Vector3Stamped, contract.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
         self.pub_res = self.create_publisher(Vector3Stamped, contract.IMPEDANCE_RESIDUAL, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        # torque and forces first: an executor that serves subscriptions in creation order then
-        # takes the inputs of sample k before the state of sample k
-        self.create_subscription(WrenchStamped, contract.EXTERNAL_TORQUE, self.on_torque, ri.LOOP_QOS)
-        self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_actuators, ri.LOOP_QOS)
+        # the matching does not depend on the order of the subscriptions or of their callbacks
         self.create_subscription(JointState, contract.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
+        self.create_subscription(WrenchStamped, contract.EXTERNAL_TORQUE, self.on_torque,
+                                 SYNC_INPUT_QOS)
+        self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_actuators,
+                                 SYNC_INPUT_QOS)
         self.create_subscription(JointTrajectory, contract.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
-
-        self.trajectory: CubicTrajectory | None = None
-        self.hold: np.ndarray | None = None
-        self.pending_reference: JointTrajectory | None = None
-        self.torques: dict[int, np.ndarray] = {}       # stamp ns -> base-frame torque
-        self.forces: dict[int, np.ndarray] = {}        # stamp ns -> measured forces
-        self.last_t = None
-        self.counts = {'samples': 0, 'rejected_states': 0, 'rejected_torques': 0,
-                       'rejected_actuator_states': 0, 'references_accepted': 0,
-                       'references_refused': 0, 'torque_missing': 0, 'force_missing': 0,
-                       'saturated': 0}
+        self.rejected = {'rejected_states': 0, 'rejected_torques': 0, 'rejected_actuator_states': 0}
         self.last_error = ''
         self.create_timer(1.0, self.publish_diagnostics)
-        w = target.axis_natural_frequency() / (2 * np.pi)
+        # input timeouts run on the steady clock (sim time stands still while the plant waits)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(max(self.input_timeout / 2.0, 0.002), 0.5), self.on_poll,
+                          clock=steady)
+        w = target.axis_natural_frequency() / (2 * math.pi)
         self.get_logger().info(
-            f'impedance_controller: omega_n {np.round(w, 3).tolist()} Hz, zeta '
-            f'{np.round(target.axis_damping_ratio(), 3).tolist()}, M_D diag '
-            f'{np.diag(target.inertia).tolist()} kg m^2, K_D diag '
-            f'{np.round(np.diag(target.stiffness), 3).tolist()} N m/rad, force-lag compensation '
-            f'{"on" if self.lag_comp_on else "off"}; holding the current orientation until a '
+            f'impedance_controller: omega_n {[round(float(x), 3) for x in w]} Hz, zeta '
+            f'{[round(float(x), 3) for x in target.axis_damping_ratio()]}, M_D diag '
+            f'{[float(target.inertia[i, i]) for i in range(3)]} kg m^2, force-lag compensation '
+            f'{"on" if lag_on else "off"}; inputs matched by stamp: {sorted(self.required)}, '
+            f'input_timeout {self.input_timeout:g} s; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
 
     # ------------------------------------------------------------------ inputs
-    def _count_reject(self, key: str, why: str):
-        self.counts[key] += 1
+    def _reject(self, key: str, why: str):
+        self.rejected[key] += 1
         self.last_error = why
-        self.get_logger().warn(f'{why}', throttle_duration_sec=1.0)
+        self.get_logger().warn(why, throttle_duration_sec=1.0)
+
+    def _feed(self, stream: str, stamp, value):
+        try:
+            results = self.loop.add(stream, contract.stamp_to_ns(stamp), value, time.monotonic())
+        except SyncError as exc:
+            self._reject('rejected_states', f'platform_state rejected: {exc}')
+            return
+        self._publish(results)
+
+    def on_state(self, msg: JointState):
+        try:
+            theta = contract.ordered_values(msg.name, msg.position, contract.JOINT_NAMES,
+                                            'platform_state.position')
+            theta_dot = contract.ordered_values(msg.name, msg.velocity, contract.JOINT_NAMES,
+                                                'platform_state.velocity')
+        except contract.MessageError as exc:
+            self._reject('rejected_states', f'platform_state rejected: {exc}')
+            return
+        self._feed(ctl.STATE, msg.header.stamp, (theta, theta_dot))
 
     def on_torque(self, msg: WrenchStamped):
         t = msg.wrench.torque
-        v = np.array([t.x, t.y, t.z], dtype=float)
-        if not np.all(np.isfinite(v)):
-            self._count_reject('rejected_torques', f'external_torque rejected: non-finite {v.tolist()}')
+        v = [t.x, t.y, t.z]
+        if not all(map(math.isfinite, v)):
+            self._reject('rejected_torques', f'external_torque rejected: non-finite {v}')
             return
-        self.torques[contract.stamp_to_ns(msg.header.stamp)] = v
-        if len(self.torques) > 64:
-            for k in sorted(self.torques)[:-32]:
-                del self.torques[k]
+        self._feed(ctl.TORQUE, msg.header.stamp, v)
 
     def on_actuators(self, msg: JointState):
         try:
-            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES, 'actuator_states.effort')
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                        'actuator_states.effort')
         except contract.MessageError as exc:
-            self._count_reject('rejected_actuator_states', f'actuator_states rejected: {exc}')
+            self._reject('rejected_actuator_states', f'actuator_states rejected: {exc}')
             return
-        self.forces[contract.stamp_to_ns(msg.header.stamp)] = np.array(f)
-        if len(self.forces) > 64:
-            for k in sorted(self.forces)[:-32]:
-                del self.forces[k]
+        self._feed(ctl.FORCES, msg.header.stamp, f)
+
+    def on_poll(self):
+        self._publish(self.loop.poll(time.monotonic()))
 
     def on_reference(self, msg: JointTrajectory):
-        if self.last_t is None and (msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0):
-            # no state yet: start the reference with the first sample
-            self.pending_reference = msg
-            self._accept_diag('reference received; starts with the first platform_state sample')
-            return
-        self._install_reference(msg, self.last_t if self.last_t is not None else 0.0)
-
-    def _current_desired(self, t):
-        if self.trajectory is not None:
-            return self.trajectory.sample(t).position
-        return self.hold if self.hold is not None else np.zeros(3)
-
-    def _install_reference(self, msg: JointTrajectory, now: float):
-        stamp = contract.stamp_to_sec(msg.header.stamp)
-        start = stamp if stamp > 0.0 else now
+        points = [(p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec,
+                   list(p.positions), list(p.velocities)) for p in msg.points]
         try:
-            self.trajectory = trajectory_from_msg(msg, start, self._current_desired(now),
-                                                  self.params.angle_limits)
-        except TrajectoryError as exc:
-            self.counts['references_refused'] += 1
-            self.last_error = f'reference refused: {exc}'
-            self.get_logger().error(self.last_error)
-            self.publish_diagnostics()
-            return
-        self.counts['references_accepted'] += 1
-        self._accept_diag(f'reference accepted: {len(msg.points)} points from t = {start:.3f} s '
-                          f'to {self.trajectory.end_time:.3f} s')
+            self.controller.set_reference(msg.joint_names, points,
+                                          contract.stamp_to_ns(msg.header.stamp))
+        except TrajectoryError:
+            pass                               # counted; logged below
+        self._log_events()
 
-    def _accept_diag(self, text: str):
-        self.get_logger().info(text)
-        self.publish_diagnostics(text)
-
-    # ------------------------------------------------------------------ the control step
-    def on_state(self, msg: JointState):
-        try:
-            theta = np.array(contract.ordered_values(msg.name, msg.position, contract.JOINT_NAMES,
-                                               'platform_state.position'))
-            theta_dot = np.array(contract.ordered_values(msg.name, msg.velocity, contract.JOINT_NAMES,
-                                                   'platform_state.velocity'))
-        except contract.MessageError as exc:
-            self._count_reject('rejected_states', f'platform_state rejected: {exc}')
-            return
-        t = contract.stamp_to_sec(msg.header.stamp)
-        t_ns = contract.stamp_to_ns(msg.header.stamp)
-        if self.last_t is not None and t <= self.last_t:
-            self._count_reject('rejected_states', f'platform_state rejected: stamp {t:.6f} s does '
-                               f'not follow {self.last_t:.6f} s')
-            return
-        if self.last_t is None:
-            self.hold = theta.copy()
-            if self.pending_reference is not None:
-                self._install_reference(self.pending_reference, t)
-                self.pending_reference = None
-        if self.trajectory is not None:
-            ref = self.trajectory.sample(t)
-            th_d, th_d_dot, th_d_ddot = ref.position, ref.velocity, ref.acceleration
-        else:
-            th_d, th_d_dot, th_d_ddot = self.hold, np.zeros(3), np.zeros(3)
-        tau_base = self._latest(self.torques, t_ns)
-        if tau_base is None:
-            tau_base = np.zeros(3)
-            if self.torques:
-                self.counts['torque_missing'] += 1
-        tau_e = generalized_from_base_torque(theta, tau_base)
-        out = self.law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e)
-        forces = out.forces
-        dt = t - self.last_t if self.last_t is not None else 0.0
-        saturated = out.saturated
-        if self.lag_comp_on:
-            f_meas = self.forces.get(t_ns)
-            if f_meas is None:
-                self.counts['force_missing'] += 1
+    def _log_events(self):
+        for level, text in self.controller.take_events():
+            if level == 'error':
+                self.last_error = text
+                self.get_logger().error(text)
             else:
-                forces, clipped = self.lag.command(forces, f_meas, dt)
-                saturated = saturated or clipped
-        if saturated:
-            self.counts['saturated'] += 1
-        cmd = JointState()
-        cmd.header.stamp = msg.header.stamp
-        cmd.name = list(contract.ACTUATOR_NAMES)
-        cmd.effort = [float(f) for f in forces]
-        self.pub_cmd.publish(cmd)
+                self.get_logger().info(text)
+            self.publish_diagnostics(text)
 
-        res = self.residual.update(t, out.error, out.error_rate, tau_e)   # eq. 21
-        self.last_t = t
-        self.counts['samples'] += 1
-        for pub, v in ((self.pub_err, out.error), (self.pub_res, res)):
-            m = Vector3Stamped()
-            m.header.stamp = msg.header.stamp
-            m.header.frame_id = contract.BASE_FRAME
-            m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v)
-            pub.publish(m)
-
-    @staticmethod
-    def _latest(store: dict, t_ns: int):
-        if t_ns in store:
-            return store[t_ns]
-        older = [k for k in store if k <= t_ns]
-        return store[max(older)] if older else None
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, results):
+        for r in results:
+            stamp = contract.ns_to_stamp(r.stamp_ns, type(JointState().header.stamp))
+            if r.torque_missing or r.forces_missing:
+                what = [n for n, f in (('external_torque', r.torque_missing),
+                                       ('actuator_states', r.forces_missing)) if f]
+                self.last_error = (f'sample {r.stamp_ns * 1e-9:.6f} s computed without its '
+                                   f'{" and ".join(what)} ({r.inputs}): fallback used')
+                self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
+            cmd = JointState()
+            cmd.header.stamp = stamp
+            cmd.name = list(contract.ACTUATOR_NAMES)
+            cmd.effort = [float(f) for f in r.forces]
+            self.pub_cmd.publish(cmd)
+            for pub, v in ((self.pub_err, r.error), (self.pub_res, r.residual)):
+                m = Vector3Stamped()
+                m.header.stamp = stamp
+                m.header.frame_id = contract.BASE_FRAME
+                m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v)
+                pub.publish(m)
+        if results:
+            self._log_events()       # a pending reference installed at the first sample
 
     def publish_diagnostics(self, message: str = ''):
-        bad = (self.counts['rejected_states'] + self.counts['rejected_torques']
-               + self.counts['rejected_actuator_states'] + self.counts['references_refused'])
-        level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
-        values = dict(self.counts)
-        values['reference_active'] = self.trajectory is not None
-        values['last_stamp'] = self.last_t
-        values['last_error'] = self.last_error
+        counts = self.loop.counts()
+        bad = sum(self.rejected.values()) + counts['references_refused']
+        fallback = counts['torque_missing'] + counts['forces_missing']
+        level = DiagnosticStatus.WARN if bad or fallback else DiagnosticStatus.OK
+        values = {**counts, **self.rejected}
+        last = self.controller.last_stamp_ns
+        values.update({'reference_active': self.controller.reference_active,
+                       'last_stamp': ctl.stamp_seconds(last) if last is not None else None,
+                       'required_inputs': ','.join(sorted(self.required)),
+                       'input_timeout': self.input_timeout,
+                       'force_lag_compensation': self.controller.lag_compensation,
+                       'last_error': self.last_error})
+        values.update(self.gains)
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
             f'{self.get_namespace().rstrip("/")}/impedance_controller', level,
-            message or (self.last_error if bad else 'ok'), values)]
+            message or (self.last_error if bad or fallback else 'ok'), values)]
         self.pub_diag.publish(arr)
 
 

@@ -2,22 +2,20 @@
 
 It publishes the reference, external torques, measured actuator forces and platform states,
 and checks actuator_commands, impedance_error and impedance_residual against the library
-(ImpedanceLaw, CubicTrajectory, ForceLagCompensation, impedance_residual) evaluated here on
-the same inputs, sample by sample (publish a state, wait for its three outputs).
+object the node wraps (shoulder_impedance.controller.ImpedanceController), fed here with the
+same inputs in the same sequence: the node must add nothing but messages. The step itself is
+tested in test_controller.py.
 
-Ordering of the inputs of one sample. The controller pairs a state with the torque of the
-same stamp (or the latest older one) and the measured forces of the same stamp, *as far as
-they have been received* when the state is handled. Messages on different topics have no
-delivery order in DDS, and with `-p executor:=single_threaded` rclpy runs the callbacks
-ready in one wake-up in subscription creation order (platform_state first); so a torque
-published just before its state may be handled after it. To make the pairing
-deterministic whatever the executor, the test publishes the torque and forces of sample k+1
-*before* the state of sample k: when state k is sent, its torque and forces went out one
-whole round trip earlier (state k-1 -> its command) and have been handled. Future-stamped
-torques and forces do not affect earlier samples (only stamps <= t are used).
+Matching: the node computes sample k from platform_state k, external_torque k and (with
+force-lag compensation) actuator_states k, matched by exact stamp, whatever order they arrive
+in. The tests send the inputs of each sample in different orders, including the torque only
+after the node has taken (and holds back) the state, and check that the node used the torque of
+that sample; a sample whose input never comes is computed after `input_timeout` with the
+documented fallback (the newest older torque; counted, WARN).
 """
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -29,15 +27,11 @@ import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 from shoulder_description import load_parameters  # noqa: E402
-from shoulder_impedance.distribution import ForceLagCompensation  # noqa: E402
+from shoulder_impedance import controller as ctl  # noqa: E402
 from shoulder_impedance.gains import design_gains, hz_to_rad_s  # noqa: E402
-from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor, impedance_residual  # noqa: E402
-from shoulder_impedance.trajectory import CubicTrajectory  # noqa: E402
 from shoulder_kinematics import contract  # noqa: E402
 from shoulder_kinematics import ros_interface as ri  # noqa: E402
-from shoulder_kinematics.dynamics import ShoulderDynamics  # noqa: E402
 from shoulder_kinematics.kinematics import ShoulderKinematics  # noqa: E402
-from shoulder_kinematics.rotation import generalized_from_base_torque  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +40,7 @@ STATUS = '/shoulder/impedance_controller'
 EXACT_LAW_PARAMS = {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
                     'desired_inertia': [0.5, 0.5, 0.1], 'force_lag_compensation': False,
                     'residual_filter_hz': 0.0}
-DEFAULT_RESIDUAL_FILTER_HZ = 20.0    # the node's default residual_filter_hz
+DEFAULTS = {'force_lag_compensation': True, 'residual_filter_hz': 20.0}   # the node's defaults
 TARGET = [0.2, -0.1, 0.15]       # the reference's one point [rad], at time_from_start 2 s
 T0_NS = 3_000_000_000            # first state stamp: 3 s
 DT_NS = 1_000_000                # 1 ms
@@ -57,13 +51,16 @@ def params():
     return load_parameters()
 
 
-@pytest.fixture(scope='module')
-def model(params):
-    dyn = ShoulderDynamics(params)
-    target = design_gains(hz_to_rad_s(4.0), 0.5, [0.5, 0.5, 0.1])
-    return {'law': ImpedanceLaw(dyn, target), 'target': target,
-            'lag': ForceLagCompensation(params.force_time_constant, params.force_limits),
-            'kin': ShoulderKinematics(params)}
+def paper_target():
+    return design_gains(hz_to_rad_s(4.0), 0.5, [0.5, 0.5, 0.1])
+
+
+def mirror(params, node_params: dict | None):
+    """The library object the node runs, configured as the node is."""
+    p = {**DEFAULTS, **(node_params or {})}
+    return ctl.ImpedanceController(params, paper_target(),
+                                   force_lag_compensation=p['force_lag_compensation'],
+                                   residual_filter_hz=p['residual_filter_hz'])
 
 
 def assert_close(actual, expected, what: str, rtol: float = 1e-9):
@@ -86,8 +83,10 @@ def state_at(k: int):
 
 
 def torque_at(k: int):
+    """Base-frame torque; consecutive samples differ by far more than the comparison's rtol."""
     t = k * 1e-3
-    return np.array([1.2 * np.sin(2 * np.pi * 3 * t), -0.7 + 0.2 * np.cos(2 * np.pi * 5 * t),
+    return np.array([1.2 * np.sin(2 * np.pi * 3 * t) + 0.8 * (k % 3),
+                     -0.7 + 0.2 * np.cos(2 * np.pi * 5 * t) - 0.5 * (k % 2),
                      0.4 * np.sin(2 * np.pi * 2 * t + 0.3)])
 
 
@@ -114,18 +113,22 @@ class ControllerHarness:
 
     # ------------------------------------------------------------------ messages
     def send_reference(self, points, names=contract.JOINT_NAMES, stamp_ns: int = 0):
+        """points: (position, time_from_start [s]); returns them as the library takes them."""
         from builtin_interfaces.msg import Duration
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         msg = JointTrajectory()
         msg.header.stamp = rg.make_stamp(stamp_ns)
         msg.joint_names = list(names)
+        lib = []
         for pos, t in points:
             p = JointTrajectoryPoint()
             p.positions = [float(x) for x in pos]
             ns = int(round(t * 1e9))
             p.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
             msg.points.append(p)
+            lib.append((ns, list(p.positions), []))
         self.pub_ref.publish(msg)
+        return list(names), lib
 
     def send_torque(self, ns: int, tau_base):
         from geometry_msgs.msg import WrenchStamped
@@ -154,33 +157,31 @@ class ControllerHarness:
         m.velocity = [float(x) for x in theta_dot]
         self.pub_state.publish(m)
 
-    def step(self, ns: int, theta, theta_dot):
-        """Publish one state, return (command, error, residual) stamped with it."""
-        self.send_state(ns, theta, theta_dot)
-        cmd = self.cmds.wait_for_stamp(ns)
-        err = self.errs.wait_for_stamp(ns)
-        res = self.ress.wait_for_stamp(ns)
-        return cmd, err, res
+    def outputs(self, ns: int):
+        return (self.cmds.wait_for_stamp(ns), self.errs.wait_for_stamp(ns),
+                self.ress.wait_for_stamp(ns))
 
-    def run(self, samples):
-        """samples: dicts with ns, theta, theta_dot and optional tau_base / f_meas / lengths.
+    def run(self, samples, state_first_every: int = 0):
+        """Send each sample's inputs and wait for its three outputs.
 
-        The torque and forces of sample k+1 go out before the state of sample k (module
-        docstring), i.e. once the command of sample k-1 has come back, a whole round trip
-        after the torque and forces of sample k, which the node has taken by then: the
-        node's loop subscriptions keep only the newest message, so none may be overwritten
-        before it is taken. Returns [(command, error, residual)] per sample.
+        The torque and forces go before the state, except for every `state_first_every`-th
+        sample, where the state goes first (the torque and forces right after it, with no
+        wait: the node may take them in either order). The node's platform_state
+        subscription keeps only the newest message: the next state goes out once the
+        outputs of this one came back. Returns [(command, error, residual)] per sample.
         """
-        def aux(s):
+        out = []
+        for i, s in enumerate(samples):
+            state_first = state_first_every and i % state_first_every == 0
+            if state_first:
+                self.send_state(s['ns'], s['theta'], s['theta_dot'])
             if s.get('tau_base') is not None:
                 self.send_torque(s['ns'], s['tau_base'])
             if s.get('f_meas') is not None:
                 self.send_forces(s['ns'], s['f_meas'], s['lengths'])
-        out = []
-        for k, s in enumerate(samples):
-            if k + 1 < len(samples):
-                aux(samples[k + 1])
-            out.append(self.step(s['ns'], s['theta'], s['theta_dot']))
+            if not state_first:
+                self.send_state(s['ns'], s['theta'], s['theta_dot'])
+            out.append(self.outputs(s['ns']))
         return out
 
     def wait_diag(self, predicate, what: str):
@@ -191,149 +192,178 @@ def vec(m):
     return np.array([m.vector.x, m.vector.y, m.vector.z])
 
 
+def library_outputs(lib: ctl.ImpedanceController, samples):
+    """The library object's results for the same inputs (the node's torque is sample k's)."""
+    return [lib.step(s['ns'], s['theta'], s['theta_dot'], s.get('tau_base'), s.get('f_meas'),
+                     torque_missing=s.get('torque_missing', False)) for s in samples]
+
+
 def check_outputs(outputs, samples, expected):
-    for (cmd, err, res), s, (f, e, r) in zip(outputs, samples, expected):
+    for (cmd, err, res), s, r in zip(outputs, samples, expected):
         k = (s['ns'] - T0_NS) // DT_NS
         for m in (cmd, err, res):
             assert rg.stamp_ns(m.header.stamp) == s['ns']
         assert list(cmd.name) == list(contract.ACTUATOR_NAMES)
         assert err.header.frame_id == res.header.frame_id == contract.BASE_FRAME
-        assert_close(cmd.effort, f, f'sample {k}: actuator_commands.effort')
-        assert_close(vec(err), e, f'sample {k}: impedance_error')
-        assert_close(vec(res), r, f'sample {k}: impedance_residual')
+        assert_close(cmd.effort, r.forces, f'sample {k}: actuator_commands.effort')
+        assert_close(vec(err), r.error, f'sample {k}: impedance_error')
+        assert_close(vec(res), r.residual, f'sample {k}: impedance_residual')
 
 
-def expected_outputs(model, samples, trajectory=None, hold=None, lag=False,
-                     residual_filter_hz: float = 0.0):
-    """(forces, error, residual) per sample, from the library on the same inputs.
-
-    residual_filter_hz = 0: eq. 21 computed here, r = M_D e_ddot + B_D e_dot + K_D e - tau_e
-    with e_ddot the finite difference of e_dot between consecutive accepted samples (zero for
-    the first); otherwise the library's filtered ResidualMonitor, as the node uses it.
-    """
-    law, target = model['law'], model['target']
-    monitor = ResidualMonitor(target, residual_filter_hz) if residual_filter_hz > 0 else None
-    out = []
-    last_t = last_e_dot = None
-    e_ddot = np.zeros(3)
-    for s in samples:
-        t = rg.stamp_sec(s['ns'])
-        theta, theta_dot = s['theta'], s['theta_dot']
-        if trajectory is not None:
-            ref = trajectory.sample(t)
-            th_d, th_d_dot, th_d_ddot = ref.position, ref.velocity, ref.acceleration
-        else:
-            th_d, th_d_dot, th_d_ddot = hold, np.zeros(3), np.zeros(3)
-        tau_base = s['tau_base'] if s.get('tau_base') is not None else np.zeros(3)
-        tau_e = generalized_from_base_torque(theta, tau_base)
-        o = law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e)
-        forces = o.forces
-        dt = t - last_t if last_t is not None else 0.0
-        if lag and s.get('f_meas') is not None:
-            forces = model['lag'].command(o.forces, s['f_meas'], dt)[0]
-        if monitor is not None:
-            res = monitor.update(t, o.error, o.error_rate, tau_e)
-        else:
-            if last_e_dot is not None and dt > 0.0:
-                e_ddot = (o.error_rate - last_e_dot) / dt
-            res = impedance_residual(target, o.error, o.error_rate, e_ddot, tau_e)
-        out.append((forces, o.error, res))
-        last_t, last_e_dot = t, o.error_rate
-    return out
-
-
-def reference_trajectory(params, start_ns: int, hold, points):
-    """The node's trajectory_from_msg for a zero-stamped reference started at start_ns."""
-    start = rg.stamp_sec(start_ns)
-    times = [start] + [start + int(t) + round((t - int(t)) * 1e9) * 1e-9 for _, t in points]
-    pos = [list(hold)] + [list(p) for p, _ in points]
-    return CubicTrajectory(times, pos, [[0.0] * 3] * len(times), angle_limits=params.angle_limits)
-
-
-def samples_range(k0: int, k1: int, torque: bool = False):
+def samples_range(k0: int, k1: int, torque: bool = True):
     out = []
     for k in range(k0, k1):
         theta, theta_dot = state_at(k)
         out.append({'ns': T0_NS + k * DT_NS, 'theta': theta, 'theta_dot': theta_dot,
-                    'tau_base': torque_at(k) if torque and k > 0 else None})
+                    'tau_base': torque_at(k) if torque else None})
     return out
 
 
-# ---------------------------------------------------------------------------- exact law
-def test_commands_follow_the_impedance_law(ros_graph, params, model):
+def with_forces(samples, lib_params, params):
+    """Measured forces near the law's, so the compensated command stays within the limits."""
+    probe = mirror(params, lib_params)
+    kin = ShoulderKinematics(params)
+    probe.lag_compensation = False
+    for s, r in zip(samples, library_outputs(probe, samples)):
+        s['f_meas'] = 0.8 * r.forces + np.array([5.0, -4.0, 3.0, -2.0])
+        s['lengths'] = kin.lengths(s['theta'])
+    return samples
+
+
+# ---------------------------------------------------------------------------- the law
+def test_commands_follow_the_library_controller(ros_graph, params):
     h = ControllerHarness(ros_graph, EXACT_LAW_PARAMS)
+    lib = mirror(params, EXACT_LAW_PARAMS)
     # the reference arrives before any state: it starts with the first state (zero stamp)
-    h.send_reference([(TARGET, 2.0)])
+    lib.set_reference(*h.send_reference([(TARGET, 2.0)]))
     h.wait_diag(lambda d: 'reference received' in d['_message'],
                 'the controller acknowledging the reference')
-    # sample 0 has no torque (its torque could not be sent one round trip ahead)
-    samples = samples_range(0, 80, torque=True)
-    outputs = h.run(samples)
-    traj = reference_trajectory(params, samples[0]['ns'], samples[0]['theta'], [(TARGET, 2.0)])
+    samples = samples_range(0, 80)
+    outputs = h.run(samples, state_first_every=4)
+    expected = library_outputs(lib, samples)
     # the reference really moves here: theta_d, its rate and acceleration are not trivial
-    mid = traj.sample(rg.stamp_sec(samples[-1]['ns']))
-    assert np.abs(mid.velocity).max() > 1e-3 and np.abs(mid.acceleration).max() > 1e-2
-    check_outputs(outputs, samples, expected_outputs(model, samples, trajectory=traj))
+    ref = lib.trajectory.sample(ctl.stamp_seconds(samples[-1]['ns']))
+    assert np.abs(ref.velocity).max() > 1e-3 and np.abs(ref.acceleration).max() > 1e-2
+    check_outputs(outputs, samples, expected)
     d = h.wait_diag(lambda d: rg.count(d, 'samples') == len(samples),
                     f'diagnostics samples = {len(samples)}')
     assert d['reference_active'] == 'True'
     assert rg.count(d, 'references_accepted') == 1
     assert rg.count(d, 'rejected_states') == 0 and rg.count(d, 'rejected_torques') == 0
-    assert rg.count(d, 'torque_missing') <= 1      # sample 0 only, if torque 1 came first
+    assert rg.count(d, 'torque_missing') == 0 and rg.count(d, 'inputs_complete') == len(samples)
+    assert d['required_inputs'] == 'external_torque,platform_state'
+    assert d['_level'] == 0
     assert h.proc.alive()
 
 
-def test_force_lag_compensation(ros_graph, params, model):
+def test_force_lag_compensation_and_gains_in_diagnostics(ros_graph, params):
     h = ControllerHarness(ros_graph, None)      # defaults: 4 Hz, 0.5, [0.5,0.5,0.1], lag on
-    h.send_reference([(TARGET, 2.0)])
+    lib = mirror(params, None)
+    lib.set_reference(*h.send_reference([(TARGET, 2.0)]))
     h.wait_diag(lambda d: 'reference received' in d['_message'],
                 'the controller acknowledging the reference')
-    samples = samples_range(0, 60, torque=True)
-    traj = reference_trajectory(params, samples[0]['ns'], samples[0]['theta'], [(TARGET, 2.0)])
-    # measured forces near the law's (so the compensated command stays within the limits);
-    # sample 0 has none (and dt = 0 there: no compensation either way)
-    uncompensated = expected_outputs(model, samples, trajectory=traj,
-                                     residual_filter_hz=DEFAULT_RESIDUAL_FILTER_HZ)
-    for k, (s, (f, _, _)) in enumerate(zip(samples, uncompensated)):
-        if k > 0:
-            s['f_meas'] = 0.8 * f + np.array([5.0, -4.0, 3.0, -2.0])
-            s['lengths'] = model['kin'].lengths(s['theta'])
-    expected = expected_outputs(model, samples, trajectory=traj, lag=True,
-                                residual_filter_hz=DEFAULT_RESIDUAL_FILTER_HZ)
+    samples = with_forces(samples_range(0, 60), None, params)
+    expected = library_outputs(lib, samples)
     f_min, f_max = params.force_limits
-    assert all(np.all((f > f_min) & (f < f_max)) for f, _, _ in expected)   # no clipping
-    # the compensation changes the command substantially (it is really exercised)
-    assert max(np.abs(a[0] - b[0]).max() for a, b in zip(expected[1:], uncompensated[1:])) > 1.0
-    outputs = h.run(samples)
+    assert all(np.all((r.forces > f_min) & (r.forces < f_max)) for r in expected)   # no clipping
+    assert all(r.lag_compensated for r in expected[1:])       # sample 0: dt = 0
+    outputs = h.run(samples, state_first_every=3)
     check_outputs(outputs, samples, expected)
     d = h.wait_diag(lambda d: rg.count(d, 'samples') == len(samples),
                     f'diagnostics samples = {len(samples)}')
-    assert rg.count(d, 'force_missing') == 1       # sample 0
+    assert rg.count(d, 'forces_missing') == 0 and rg.count(d, 'torque_missing') == 0
     assert rg.count(d, 'rejected_actuator_states') == 0
+    assert d['required_inputs'] == 'actuator_states,external_torque,platform_state'
+    # the gains in force, 9 row-major values each, at full precision
+    target = paper_target()
+    for key, m in (('target_inertia', target.inertia), ('target_damping', target.damping),
+                   ('target_stiffness', target.stiffness)):
+        assert_close(json.loads(d[key]), np.ravel(m), key, rtol=1e-15)
+    assert h.proc.alive()
+
+
+# ---------------------------------------------------------------------------- matching
+def test_torque_arriving_after_its_state_is_waited_for(ros_graph, params):
+    """State k first; the node holds it back until external_torque k, then uses torque k."""
+    node_params = {**EXACT_LAW_PARAMS, 'input_timeout': 30.0}
+    h = ControllerHarness(ros_graph, node_params)
+    lib = mirror(params, node_params)
+    samples = samples_range(0, 4)
+    out = []
+    for i, s in enumerate(samples):
+        h.send_state(s['ns'], s['theta'], s['theta_dot'])
+        h.wait_diag(lambda d: rg.count(d, 'inputs_pending') == 1
+                    and rg.count(d, 'samples') == i,
+                    f'state {i} held back, waiting for its torque')
+        assert s['ns'] not in h.cmds.by_stamp            # nothing computed without torque k
+        h.send_torque(s['ns'], s['tau_base'])
+        out.append(h.outputs(s['ns']))
+    expected = library_outputs(lib, samples)
+    check_outputs(out, samples, expected)
+    # the older torque would have given a clearly different command
+    older = library_outputs(mirror(params, node_params),
+                            [samples[0]] + [{**s, 'tau_base': p['tau_base']}
+                                            for p, s in zip(samples, samples[1:])])
+    assert max(np.abs(a.forces - b.forces).max() for a, b in zip(older[1:], expected[1:])) > 1.0
+    d = h.wait_diag(lambda d: rg.count(d, 'samples') == 4, 'diagnostics samples = 4')
+    assert rg.count(d, 'torque_missing') == 0 and rg.count(d, 'inputs_complete') == 4
+    assert d['_level'] == 0
+
+
+def test_missing_torque_falls_back_to_the_newest_older_one(ros_graph, params):
+    node_params = {**EXACT_LAW_PARAMS, 'input_timeout': 2.0}
+    h = ControllerHarness(ros_graph, node_params)
+    lib = mirror(params, node_params)
+    s0, s1, s2, s3 = samples_range(0, 4)
+    out = h.run([s0])
+    # sample 1: its torque never comes: computed after input_timeout with torque 0
+    h.send_state(s1['ns'], s1['theta'], s1['theta_dot'])
+    out.append(h.outputs(s1['ns']))
+    # sample 2: its torque never comes either; once the node holds state 2, torque 3 shows
+    # that torque 2 is lost (unless the timeout passed first): computed with torque 0, the
+    # newest older one received
+    h.send_state(s2['ns'], s2['theta'], s2['theta_dot'])
+    h.wait_diag(lambda d: rg.count(d, 'inputs_pending') == 1 or rg.count(d, 'samples') == 3,
+                'state 2 taken by the node')
+    h.send_torque(s3['ns'], s3['tau_base'])
+    out.append(h.outputs(s2['ns']))
+    h.send_state(s3['ns'], s3['theta'], s3['theta_dot'])
+    out.append(h.outputs(s3['ns']))
+    lib_in = [s0, {**s1, 'tau_base': s0['tau_base'], 'torque_missing': True},
+              {**s2, 'tau_base': s0['tau_base'], 'torque_missing': True}, s3]
+    check_outputs(out, [s0, s1, s2, s3], library_outputs(lib, lib_in))
+    d = h.wait_diag(lambda d: rg.count(d, 'samples') == 4, 'diagnostics samples = 4')
+    assert rg.count(d, 'torque_missing') == 2
+    assert rg.count(d, 'inputs_timeout') >= 1
+    assert rg.count(d, 'inputs_timeout') + rg.count(d, 'inputs_superseded') == 2
+    assert d['_level'] == 1                       # WARN
+    assert 'external_torque' in d['last_error'] and 'fallback' in d['last_error']
+    assert 'fallback used' in h.proc.log_text()
     assert h.proc.alive()
 
 
 # ---------------------------------------------------------------------------- hold, bad input
-def test_hold_then_bad_references_and_states(ros_graph, params, model):
+def test_hold_then_bad_references_and_states(ros_graph, params):
     h = ControllerHarness(ros_graph, EXACT_LAW_PARAMS)
+    lib = mirror(params, EXACT_LAW_PARAMS)
     # 1. no reference yet: it holds the first state's orientation
     first = samples_range(0, 10)
     hold = first[0]['theta']
     out = h.run(first)
-    check_outputs(out, first, expected_outputs(model, first, hold=hold))
+    exp = library_outputs(lib, first)
+    check_outputs(out, first, exp)
+    assert all(r.holding for r in exp)
     np.testing.assert_array_equal(vec(out[0][1]), np.zeros(3))
     for (cmd, err, res), s in zip(out, first):
         assert_close(vec(err), hold - s['theta'], 'error while holding')
 
     # 2. a valid reference, received after state 9: it starts at state 9's stamp from the hold
-    h.send_reference([(TARGET, 2.0)])
+    ref = h.send_reference([(TARGET, 2.0)])
     d = h.wait_diag(lambda d: rg.count(d, 'references_accepted') == 1, 'reference accepted')
     assert d['reference_active'] == 'True'
-    traj = reference_trajectory(params, first[-1]['ns'], hold, [(TARGET, 2.0)])
+    lib.set_reference(*ref)
     seq = samples_range(10, 20)
-    check_outputs(h.run(seq), seq, expected_outputs(model, first + seq, trajectory=traj)[10:])
-    # (expected_outputs over first + seq: the e_ddot of sample 10 needs sample 9's e_dot; the
-    # hold phase gives the same first outputs as the reference starting exactly at sample 9)
+    check_outputs(h.run(seq), seq, library_outputs(lib, seq))
 
     # 3. a reference outside the workspace is refused; the active one stays
     h.send_reference([([0.8, 0.0, 0.0], 2.0)])
@@ -349,32 +379,35 @@ def test_hold_then_bad_references_and_states(ros_graph, params, model):
     assert rg.count(d, 'references_accepted') == 1
     assert 'joint_names' in d['last_error']
     seq2 = samples_range(20, 30)
-    all_s = first + seq + seq2
-    check_outputs(h.run(seq2), seq2, expected_outputs(model, all_s, trajectory=traj)[20:])
+    check_outputs(h.run(seq2), seq2, library_outputs(lib, seq2))
 
-    # 5. a state with NaN (position or velocity) or wrong names gets no command. The node
-    #    keeps only the newest platform_state: each is sent once the previous one is
-    #    consumed (seen in the rejected count)
+    # 5. a state with NaN (position or velocity), wrong names or a stamp that does not
+    #    increase gets no command; nor does a NaN torque count. Each is sent once the
+    #    previous one is consumed (seen in the rejected count)
     bad_ns = []
     theta, theta_dot = state_at(30)
-    for k, (th, thd, names) in enumerate([
-            (np.array([np.nan, 0.0, 0.0]), theta_dot, contract.JOINT_NAMES),
-            (theta, np.array([0.0, np.inf, 0.0]), contract.JOINT_NAMES),
-            (theta, theta_dot, ('theta_x', 'theta_y', 'theta_w'))]):
-        ns = T0_NS + (30 + k) * DT_NS
+    for k, (th, thd, names, stamp) in enumerate([
+            (np.array([np.nan, 0.0, 0.0]), theta_dot, contract.JOINT_NAMES, 30),
+            (theta, np.array([0.0, np.inf, 0.0]), contract.JOINT_NAMES, 31),
+            (theta, theta_dot, ('theta_x', 'theta_y', 'theta_w'), 32),
+            (theta, theta_dot, contract.JOINT_NAMES, 29)]):
+        ns = T0_NS + stamp * DT_NS
         h.send_state(ns, th, thd, names)
-        bad_ns.append(ns)
+        if stamp != 29:
+            bad_ns.append(ns)
         h.wait_diag(lambda d, n=k + 1: rg.count(d, 'rejected_states') >= n,
                     f'rejected_states = {k + 1}')
+    h.send_torque(T0_NS + 33 * DT_NS, [np.nan, 0.0, 0.0])
+    h.wait_diag(lambda d: rg.count(d, 'rejected_torques') == 1, 'rejected_torques = 1')
     good = samples_range(33, 36)
     out = h.run(good)
     for ns in bad_ns:
         assert ns not in h.cmds.by_stamp and ns not in h.errs.by_stamp
     # the rejected states left no trace: sample 33 follows sample 29 (dt = 4 ms for e_ddot)
-    check_outputs(out, good, expected_outputs(model, all_s + good, trajectory=traj)[30:])
+    check_outputs(out, good, library_outputs(lib, good))
     d = h.wait_diag(lambda d: rg.count(d, 'samples') >= 33, 'diagnostics samples = 33')
-    assert rg.count(d, 'rejected_states') == 3
-    assert rg.count(d, 'samples') == 33
+    assert rg.count(d, 'rejected_states') == 4
+    assert rg.count(d, 'samples') == 33 and rg.count(d, 'torque_missing') == 0
     assert d['_level'] == 1                     # WARN
     assert len(h.cmds.msgs) == 33 and not h.cmds.duplicates
     assert h.proc.alive()

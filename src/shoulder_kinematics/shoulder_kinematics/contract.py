@@ -36,6 +36,15 @@ PUBLISH_QOS = QosSpec(depth=1000)
 # The nodes' own loop subscriptions keep only the newest sample: a node that falls behind in
 # realtime mode skips to the latest sample instead of working through stale ones.
 LOOP_QOS = QosSpec(depth=1)
+# The controller's matched inputs (external_torque, actuator_states; its platform_state keeps
+# LOOP_QOS). It computes sample k from the inputs stamped k (exact-stamp matching). These two
+# come straight from the plant or driver while the state passes through the estimator, so in
+# realtime mode their samples k+1, k+2, ... can arrive before state k has been taken; with
+# depth 1 the torque or forces of the state it takes could be overwritten and the sample would
+# lose its input. 20 samples cover a 20-period stall of the controller (20 ms at 1 kHz); older
+# ones are useless anyway (their states are skipped). In lockstep only one sample is in
+# flight, so the depth makes no difference there.
+SYNC_INPUT_QOS = QosSpec(depth=20)
 # The recorder keeps as much as the publishers do.
 RECORD_QOS = QosSpec(depth=1000)
 # The reference is latched: a controller that starts later still gets the last one.

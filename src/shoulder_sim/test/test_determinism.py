@@ -1,0 +1,172 @@
+"""Lockstep is deterministic: two bringup runs of one scenario give bit-identical commands.
+
+In lockstep the plant publishes sample k (external_torque, actuator_states, /clock) and waits
+for the command stamped k; the controller computes that command from the inputs *of sample k*
+(platform_state k through the estimator, external_torque k and actuator_states k straight
+from the plant), matched by exact stamp. Nothing in that chain depends on which message
+happens to arrive first, so the same scenario must give the same numbers, bit for bit, also
+when the machine is busy. The test runs a short noisy scenario with a torque pulse twice, the
+second time with two busy processes spinning on the (2-core) machine, and compares every
+recorded actuator_commands message exactly: same stamps, identical float64 efforts.
+
+Exact equality is right here and only here: both runs execute the same code on the same
+machine with the same inputs; the claim under test is precisely that the result does not depend
+on message timing. (Library tests compare with tolerances.)
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from shoulder_sim.recording import read_recording, topic_arrays
+
+pytestmark = pytest.mark.integration
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import rosgraph_helpers as rg  # noqa: E402
+
+SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'contact_release.yaml'
+DURATION = 1.5           # simulated seconds
+RATE_HZ = 1000.0
+BRINGUP_TIMEOUT = 300.0  # wall s: only bounds a hung run
+BUSY = 2                 # busy processes during the second run (the machine has 2 cores)
+
+
+def short_scenario(path: Path) -> Path:
+    """contact_release, shortened: the reference move, then a torque pulse, noise on."""
+    tree = yaml.safe_load(SCENARIO.read_text())
+    tree['name'] = path.stem
+    tree['duration'] = DURATION
+    tree['control_rate_hz'] = RATE_HZ
+    tree['reference'] = {'waypoints': [{'time': 0.0, 'position': [0.0, 0.0, 0.0]},
+                                       {'time': 0.6, 'position': [0.15, -0.1, 0.12]}]}
+    tree['external_torque'] = {'pulses': [{'start': 0.8, 'end': 1.2,
+                                           'torque': [20.0, 10.0, 10.0]}]}
+    assert tree['sensor_noise']['enabled'] is True     # noisy: the estimator's input varies
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path
+
+
+class Busy:
+    """`n` python processes spinning (own sessions), killed on exit, also on failure."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self):
+        for _ in range(self.n):
+            self.procs.append(subprocess.Popen(
+                [sys.executable, '-c', 'while True:\n    pass'], stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
+        return False
+
+
+def run_bringup(tmp_path: Path, name: str, scenario: Path) -> Path:
+    """One lockstep bringup run in its own locked domain; returns its output directory."""
+    out = tmp_path / name
+    out.mkdir()
+    dom, lock = rg.allocate_domain_id()
+    log = out / 'bringup.log'
+    try:
+        with open(log, 'w') as f:
+            p = subprocess.Popen([rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
+                                  str(scenario), '--mode', 'lockstep', '--output-dir', str(out),
+                                  '--domain-id', str(dom), '--no-report'],
+                                 stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                 env=rg.ros_env(dom), start_new_session=True)
+            try:
+                p.wait(timeout=BRINGUP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                pass
+            finally:
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGINT)      # bringup stops its children
+                    try:
+                        p.wait(timeout=30.0)
+                    except subprocess.TimeoutExpired:
+                        os.killpg(p.pid, signal.SIGKILL)
+                        p.wait()
+        text = log.read_text()
+        assert p.returncode == 0, f'bringup {name} exited with {p.returncode}:\n{text[-4000:]}'
+    finally:
+        lock.close()
+    return out
+
+
+def commands(out: Path):
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    c = a['actuator_commands']
+    return c['stamp_ns'], c['effort'], rec
+
+
+def controller_counts(rec) -> dict:
+    """The last /diagnostics status of the controller in the recording."""
+    last = None
+    for topic, msgs in rec.items():
+        if not topic.endswith('diagnostics'):
+            continue
+        for _, m in msgs:
+            for st in m.status:
+                if st.name.endswith('/impedance_controller'):
+                    last = {kv.key: kv.value for kv in st.values}
+    assert last is not None, 'no controller diagnostics recorded'
+    return last
+
+
+def test_two_lockstep_runs_give_identical_commands(tmp_path):
+    sc = short_scenario(tmp_path / 'determinism.yaml')
+    runs = {}
+    runs['idle'] = run_bringup(tmp_path, 'idle', sc)
+    with Busy(BUSY):
+        runs['loaded'] = run_bringup(tmp_path, 'loaded', sc)
+
+    data = {}
+    for name, out in runs.items():
+        plant = json.loads((out / 'run.json').read_text())['plant']
+        # lockstep held: the plant never stepped without the command of its sample
+        assert int(plant['late']) == 0, (name, plant)
+        stamps, effort, rec = commands(out)
+        data[name] = (stamps, effort, rec)
+        # every sample the plant stepped on was answered and recorded (0 .. duration - 1 period)
+        n = int(round(DURATION * RATE_HZ))
+        expected = np.arange(n, dtype=np.int64) * int(round(1e9 / RATE_HZ))
+        assert np.array_equal(stamps[:n], expected), (name, stamps[:5], len(stamps))
+        assert len(np.unique(stamps)) == len(stamps), f'{name}: duplicate command stamps'
+
+    (s0, e0, _), (s1, e1, _) = data['idle'], data['loaded']
+    n = min(len(s0), len(s1))
+    assert n >= int(round(DURATION * RATE_HZ))
+    assert np.array_equal(s0[:n], s1[:n])
+    differ = np.flatnonzero(np.any(e0[:n] != e1[:n], axis=1))
+    assert differ.size == 0, (
+        f'{differ.size} of {n} commands differ between the runs; first at stamp '
+        f'{s0[differ[0]] * 1e-9:.3f} s: {e0[differ[0]].tolist()} vs {e1[differ[0]].tolist()}')
+    # bit-identical, not just equal as numbers (e.g. -0.0 vs 0.0)
+    assert e0[:n].tobytes() == e1[:n].tobytes()
+    # the scenario really exercised the loop: the pulse moved the commands
+    assert np.ptp(e0[:n], axis=0).max() > 10.0
+    print(f'determinism: {n} actuator_commands compared, all bit-identical')
+    for name, (_, _, rec) in data.items():
+        # the controller had the inputs of every sample: no fallback was used
+        d = controller_counts(rec)
+        for key in ('torque_missing', 'forces_missing'):
+            assert int(d[key]) == 0, (name, key, d)

@@ -27,7 +27,6 @@ input that is not required is not used.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -196,10 +195,11 @@ class ImpedanceController:
 
     # ------------------------------------------------------------------ the control step
     def step(self, stamp_ns: int, theta, theta_dot, tau_base, measured_forces, *,
-             torque_missing: bool = False) -> StepResult:
+             torque_missing: bool = False, inputs: str = 'complete') -> StepResult:
         """One sample. tau_base: base-frame external torque [N m] (None: zero);
         torque_missing: tau_base is a fallback, not this sample's; measured_forces: [N] of
-        this sample or None. Stamps must increase (ValueError)."""
+        this sample or None; inputs: how they were matched (only passed through to the
+        result). Stamps must increase (ValueError)."""
         stamp_ns = int(stamp_ns)
         if self.last_stamp_ns is not None and stamp_ns <= self.last_stamp_ns:
             raise ValueError(f'stamp {stamp_ns} ns does not follow {self.last_stamp_ns} ns')
@@ -248,7 +248,7 @@ class ImpedanceController:
                           residual=residual, tau_e=tau_e, theta_d=np.asarray(th_d, float),
                           saturated=bool(saturated), torque_missing=bool(torque_missing),
                           forces_missing=forces_missing, holding=holding,
-                          lag_compensated=compensated)
+                          lag_compensated=compensated, inputs=inputs)
 
 
 def required_inputs(*, torque: bool = True, forces: bool = True) -> frozenset:
@@ -292,9 +292,8 @@ class ControlLoop:
             torque_missing = TORQUE in r.missing
             tau_base = r.fallback[TORQUE] if torque_missing else r.values[TORQUE]
         forces = r.values.get(FORCES)                 # None if missing or not required
-        res = self.controller.step(r.stamp_ns, theta, theta_dot, tau_base, forces,
-                                   torque_missing=torque_missing)
-        return dataclasses.replace(res, inputs=r.reason)
+        return self.controller.step(r.stamp_ns, theta, theta_dot, tau_base, forces,
+                                    torque_missing=torque_missing, inputs=r.reason)
 
     def counts(self) -> dict:
         out = dict(self.controller.counts)

@@ -144,6 +144,8 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
         plant = json.loads((out / 'run.json').read_text())['plant']
         # lockstep held: the plant never stepped without the command of its sample
         assert int(plant['late']) == 0, (name, plant)
+        print(f'determinism: {name} run: {plant["steps"]} steps in {plant["wall_time"]} s wall, '
+              f'loop {plant["loop_rate_hz"]} Hz, latency median {plant["latency_median_ms"]} ms')
         stamps, effort, rec = commands(out)
         data[name] = (stamps, effort, rec)
         # every sample the plant stepped on was answered and recorded (0 .. duration - 1 period)

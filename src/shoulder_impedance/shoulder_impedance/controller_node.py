@@ -15,6 +15,7 @@ import math
 import sys
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
@@ -60,8 +61,9 @@ class ImpedanceControllerNode(Node):
         self.input_timeout = d(
             self, 'input_timeout', 0.05,
             'steady-clock seconds a sample waits for a required input of its stamp '
-            '(external_torque, actuator_states) before it is computed with the fallback; '
-            '0: never wait', float_range_=(0.0, 60.0))
+            '(external_torque, actuator_states) before it is computed with the fallback '
+            '(checked every input_timeout / 2, at least every 0.5 s); 0: never wait',
+            float_range_=(0.0, 60.0))
         self.params = ri.load_description(params_file)
         try:
             target = ctl.target_from_parameters(wn_hz, zeta, m_d, m_full, b_full, k_full)
@@ -168,7 +170,7 @@ class ImpedanceControllerNode(Node):
     # ------------------------------------------------------------------ outputs
     def _publish(self, results):
         for r in results:
-            stamp = contract.ns_to_stamp(r.stamp_ns, type(JointState().header.stamp))
+            stamp = contract.ns_to_stamp(r.stamp_ns, Time)
             if r.torque_missing or r.forces_missing:
                 what = [n for n, f in (('external_torque', r.torque_missing),
                                        ('actuator_states', r.forces_missing)) if f]

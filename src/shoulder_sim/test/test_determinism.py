@@ -38,6 +38,11 @@ DURATION = 1.5           # simulated seconds
 RATE_HZ = 1000.0
 BRINGUP_TIMEOUT = 300.0  # wall s: only bounds a hung run
 BUSY = 2                 # busy processes during the second run (the machine has 2 cores)
+# The plant steps without the command after command_timeout wall seconds (0.5 s by default,
+# counted as late): that fallback breaks lockstep by design, and a loaded, shared 2-core
+# machine can stall a process that long. The test is about the controller, so the plant waits
+# longer here; the test still checks that no step was late.
+PLANT_COMMAND_TIMEOUT = 30.0
 
 
 def short_scenario(path: Path) -> Path:
@@ -83,13 +88,17 @@ def run_bringup(tmp_path: Path, name: str, scenario: Path) -> Path:
     """One lockstep bringup run in its own locked domain; returns its output directory."""
     out = tmp_path / name
     out.mkdir()
+    extra = out / 'extra_params.yaml'
+    extra.write_text(yaml.safe_dump({f'{rg.NAMESPACE}/plant': {'ros__parameters': {
+        'command_timeout': PLANT_COMMAND_TIMEOUT}}}))
     dom, lock = rg.allocate_domain_id()
     log = out / 'bringup.log'
     try:
         with open(log, 'w') as f:
             p = subprocess.Popen([rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
                                   str(scenario), '--mode', 'lockstep', '--output-dir', str(out),
-                                  '--domain-id', str(dom), '--no-report'],
+                                  '--domain-id', str(dom), '--no-report',
+                                  '--params-file', str(extra)],
                                  stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  env=rg.ros_env(dom), start_new_session=True)
             try:
@@ -143,7 +152,9 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
     for name, out in runs.items():
         plant = json.loads((out / 'run.json').read_text())['plant']
         # lockstep held: the plant never stepped without the command of its sample
-        assert int(plant['late']) == 0, (name, plant)
+        late_lines = [x for x in (out / 'logs' / 'plant.log').read_text().splitlines()
+                      if 'no command' in x]
+        assert int(plant['late']) == 0, (name, plant, late_lines[:5])
         print(f'determinism: {name} run: {plant["steps"]} steps in {plant["wall_time"]} s wall, '
               f'loop {plant["loop_rate_hz"]} Hz, latency median {plant["latency_median_ms"]} ms')
         stamps, effort, rec = commands(out)

@@ -141,6 +141,35 @@ def controller_counts(rec) -> dict:
     return last
 
 
+def replay(rec, scenario: Path):
+    """The library controller fed, per stamp, the recorded inputs of that stamp.
+
+    Returns (stamps, forces): what the node must have commanded if it computed every sample
+    from platform_state, external_torque and actuator_states of the same stamp.
+    """
+    from shoulder_description import load_parameters
+    from shoulder_impedance import controller as ctl
+    from shoulder_kinematics import contract
+    sc = yaml.safe_load(scenario.read_text())
+    imp = sc['impedance']
+    c = ctl.ImpedanceController(
+        load_parameters(),
+        ctl.target_from_parameters(imp['natural_frequency_hz'], imp['damping_ratio'],
+                                   imp['desired_inertia']),
+        force_lag_compensation=True, residual_filter_hz=20.0)       # the node's defaults
+    # bringup sends the waypoints with a zero stamp before the start: from the first sample
+    c.set_reference(list(contract.JOINT_NAMES),
+                    [(int(round(w['time'] * 1e9)), list(w['position']), [])
+                     for w in sc['reference']['waypoints']])
+    a = topic_arrays(rec)
+    torque = dict(zip(a['external_torque']['stamp_ns'].tolist(), a['external_torque']['torque_base']))
+    forces = dict(zip(a['actuator_states']['stamp_ns'].tolist(), a['actuator_states']['effort']))
+    st = a['platform_state']
+    out = [c.step(k, th, thd, torque[k], forces[k]).forces
+           for k, th, thd in zip(st['stamp_ns'].tolist(), st['position'], st['velocity'])]
+    return st['stamp_ns'], np.array(out)
+
+
 def test_two_lockstep_runs_give_identical_commands(tmp_path):
     sc = short_scenario(tmp_path / 'determinism.yaml')
     runs = {}
@@ -178,8 +207,18 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
     # the scenario really exercised the loop: the pulse moved the commands
     assert np.ptp(e0[:n], axis=0).max() > 10.0
     print(f'determinism: {n} actuator_commands compared, all bit-identical')
-    for name, (_, _, rec) in data.items():
+    for name, (stamps, effort, rec) in data.items():
         # the controller had the inputs of every sample: no fallback was used
         d = controller_counts(rec)
         for key in ('torque_missing', 'forces_missing'):
             assert int(d[key]) == 0, (name, key, d)
+        # and each command is the one the inputs of its own stamp give (library replay;
+        # another process: compared within 1e-9 relative, far below any input's change
+        # between samples)
+        r_stamps, r_forces = replay(rec, sc)
+        assert np.array_equal(r_stamps[:len(stamps)], stamps)
+        scale = np.maximum(1.0, np.abs(r_forces).max(axis=1))[:, None]
+        bad = np.flatnonzero(np.any(np.abs(effort - r_forces[:len(stamps)])
+                                    > 1e-9 * scale[:len(stamps)], axis=1))
+        assert bad.size == 0, (f'{name}: {bad.size} commands are not those of the inputs of '
+                               f'their stamp; first at {stamps[bad[0]] * 1e-9:.3f} s')

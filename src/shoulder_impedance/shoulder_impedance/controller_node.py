@@ -89,7 +89,7 @@ class ImpedanceControllerNode(Node):
         self.create_subscription(JointTrajectory, contract.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
         self.rejected = {'rejected_states': 0, 'rejected_torques': 0, 'rejected_actuator_states': 0}
         self.last_error = ''
-        self.create_timer(1.0, self.publish_diagnostics)
+        ri.heartbeat_timer(self, self.publish_diagnostics)
         # input timeouts run on the steady clock (sim time stands still while the plant waits)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(min(max(self.input_timeout / 2.0, 0.002), 0.5), self.on_poll,

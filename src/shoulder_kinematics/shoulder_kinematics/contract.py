@@ -22,6 +22,11 @@ ACTUATOR_NAMES = ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_4')
 JOINT_NAMES = AXES                       # theta_x, theta_y, theta_z (rotation.py's order)
 
 
+# Every node publishes /diagnostics at least this often on a steady (wall) clock, whatever the
+# ROS time does (a paused simulation, a stalled plant): the heartbeat bringup supervises.
+HEARTBEAT_PERIOD = 0.25      # [s]
+
+
 @dataclass(frozen=True)
 class QosSpec:
     """A QoS profile as data: reliable or best effort, keep-last depth, durability."""

@@ -44,7 +44,7 @@ class FkEstimatorNode(Node):
         self.last_residual = 0.0
         self.max_residual_seen = 0.0
         self.last_stamp = None
-        self.create_timer(1.0, self.publish_diagnostics)
+        ri.heartbeat_timer(self, self.publish_diagnostics)
         self.get_logger().info(
             f'fk_estimator: {self.resolve_topic_name(contract.ACTUATOR_STATES)} -> '
             f'{self.resolve_topic_name(contract.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '

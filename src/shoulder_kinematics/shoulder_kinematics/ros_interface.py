@@ -27,6 +27,13 @@ REFERENCE_QOS = qos_profile(contract.REFERENCE_QOS)
 DIAGNOSTICS_QOS = qos_profile(contract.DIAGNOSTICS_QOS)
 
 
+def heartbeat_timer(node, callback, period: float = contract.HEARTBEAT_PERIOD):
+    """A steady-clock timer for the node's /diagnostics (its heartbeat): it keeps beating
+    when ROS time stands still (use_sim_time with a paused or dead plant)."""
+    from rclpy.clock import Clock, ClockType
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def diagnostic_status(name: str, level: int, message: str, values: dict, hardware_id: str = ''):
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
     st = DiagnosticStatus()

@@ -21,8 +21,24 @@ a test run never share a domain). The domain is printed. Hardware mode (--no-pla
 environment's discovery settings, which a driver on another machine needs, and prints them
 (--domain-id N also selects domain N with localhost discovery there).
 
-Exit codes: 0 success, 1 a run error (a child died, no connection, timeout), 2 bad arguments or
-scenario, 3 the report failed or judged the run FAIL, 130 / 128 + signal when interrupted.
+Supervision: every child runs with PR_SET_PDEATHSIG = SIGTERM (if bringup dies, even by
+SIGKILL, each child stops cleanly and the recorder finishes its file). While the graph runs,
+bringup checks every 0.1 s that each child is alive, not stopped (SIGSTOP: state T) and sends its
+heartbeat (/diagnostics on a steady clock every contract.HEARTBEAT_PERIOD; a child silent for
+--heartbeat-timeout is hung). On a dead or hung child it names it, deactivates the plant (its
+lifecycle 'deactivate': the safe state, valves centred; in hardware mode the driver's own
+command watchdog does it when the commands stop), stops the rest and exits 1, with or without
+--no-report. When the plant finishes, bringup waits (at most RECORDER_DRAIN_TIMEOUT) until the
+recorder has written its backlog, then stops every child. A recording cut by a failed write
+(disk full) is reported at once; the run goes on and exits 4 without a report.
+
+Hardware mode (--no-plant) sends no reference unless --send-reference and writes no report
+unless --report; SIGINT/SIGTERM are its normal end (exit 0).
+
+Exit codes: 0 success (or hardware mode ended by SIGINT/SIGTERM); 1 a run error (a child died
+or hung, no connection, wall timeout); 2 bad arguments or scenario; 3 the report failed or
+judged the run FAIL; 4 the recording was cut (disk full); 130 / 128 + signal when a simulation
+is interrupted.
 """
 from __future__ import annotations
 
@@ -43,8 +59,14 @@ import yaml
 
 from shoulder_kinematics import contract
 from shoulder_sim.scenario import ScenarioError, load_scenario
+from shoulder_sim.supervision import HeartbeatMonitor, parent_death_signal, process_state
 
 STOP_TIMEOUTS = (5.0, 3.0)     # wall s after SIGINT, then after SIGTERM, before SIGKILL
+# a child silent for this long (6 heartbeat periods) is hung; a stopped one (SIGSTOP, state T
+# in /proc) is hung at once
+HEARTBEAT_TIMEOUT = 1.5        # [s] wall
+RECORDER_DRAIN_TIMEOUT = 10.0  # [s] wall: the recorder's backlog after the plant finished
+EXIT_RECORDING_CUT = 4
 
 
 # ROS_DOMAIN_IDs a simulation run may pick: 1..101 (0 is everyone's default; above 101 the
@@ -141,8 +163,11 @@ class Child:
 
     def start(self, env):
         self.log = open(self.log_path, 'w', buffering=1)
+        # PR_SET_PDEATHSIG: if bringup dies, even by SIGKILL, the kernel sends the child SIGTERM
+        # (a clean stop: the recorder closes its file)
         self.proc = subprocess.Popen(self.argv, stdout=self.log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+                                     preexec_fn=parent_death_signal(signal.SIGTERM))
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -151,6 +176,8 @@ class Child:
         if self.alive():
             try:
                 os.killpg(self.proc.pid, sig)
+                if process_state(self.proc.pid) == 'T':     # stopped (SIGSTOP): let it act
+                    os.killpg(self.proc.pid, signal.SIGCONT)
             except ProcessLookupError:
                 pass
 
@@ -281,6 +308,15 @@ def parse_args(argv):
                     help='wall seconds to wait for the graph to connect')
     ap.add_argument('--wall-timeout', type=float, default=0.0,
                     help='give up after this many wall seconds (0: no limit)')
+    ap.add_argument('--heartbeat-timeout', type=float, default=HEARTBEAT_TIMEOUT,
+                    help='wall seconds without /diagnostics from a child (its heartbeat, every '
+                         f'{contract.HEARTBEAT_PERIOD:g} s) before it counts as hung')
+    ap.add_argument('--send-reference', action='store_true',
+                    help="hardware mode: send the scenario's reference once connected (by "
+                         'default hardware mode sends none)')
+    ap.add_argument('--report', action='store_true',
+                    help='hardware mode: write the report at the end (by default hardware mode '
+                         'writes none)')
     a = ap.parse_args(argv)
     if a.domain_id is not None and not 0 <= a.domain_id <= 232:
         ap.error('--domain-id must be within 0..232')
@@ -288,6 +324,12 @@ def parse_args(argv):
         ap.error('--rate must be within 10..10000 Hz')
     if a.duration is not None and not a.duration > 0.0:
         ap.error('--duration must be positive')
+    if not a.heartbeat_timeout > contract.HEARTBEAT_PERIOD:
+        ap.error(f'--heartbeat-timeout must exceed the heartbeat period '
+                 f'({contract.HEARTBEAT_PERIOD:g} s)')
+    if not a.no_plant and (a.send_reference or a.report):
+        ap.error('--send-reference and --report are for hardware mode (--no-plant); a '
+                 'simulation always sends its reference and reports unless --no-report')
     return a
 
 
@@ -309,13 +351,43 @@ class Monitor:
         self.node = Node('bringup')
         self.pub_ref = self.node.create_publisher(JointTrajectory, contract.REFERENCE, ri.REFERENCE_QOS)
         self.start_client = self.node.create_client(Trigger, contract.START_SERVICE)
+        self.namespace = namespace
         self.diag: dict[str, dict] = {}
+        self.heartbeat: HeartbeatMonitor | None = None
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.on_diag,
                                       ri.DIAGNOSTICS_QOS)
 
     def on_diag(self, msg):
+        now = time.monotonic()
         for st in msg.status:
-            self.diag[st.name] = {kv.key: kv.value for kv in st.values} | {'_message': st.message}
+            self.diag[st.name] = ({kv.key: kv.value for kv in st.values}
+                                  | {'_message': st.message, '_level': int.from_bytes(
+                                      bytes(st.level), 'little') if not isinstance(st.level, int)
+                                      else st.level})
+            if self.heartbeat is not None:
+                self.heartbeat.beat(st.name, now)
+
+    def deactivate(self, node: str, timeout: float = 2.0) -> str:
+        """Lifecycle transition 'deactivate' of a managed node (the hardware side: its safe
+        state, valves centred). Returns what happened, for the log."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        client = self.node.create_client(ChangeState, f'{node}/change_state')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                return f'{node}/change_state did not answer'
+            req = ChangeState.Request()
+            req.transition.id = Transition.TRANSITION_DEACTIVATE
+            fut = client.call_async(req)
+            end = time.monotonic() + timeout
+            while not fut.done() and time.monotonic() < end:
+                self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if not fut.done():
+                return f'{node}: deactivate not answered within {timeout:g} s'
+            return (f'{node} deactivated (safe state)' if fut.result().success
+                    else f'{node} refused to deactivate (already inactive or halted)')
+        finally:
+            self.node.destroy_client(client)
 
     def spin_for(self, seconds: float):
         end = time.monotonic() + seconds
@@ -474,10 +546,7 @@ def run(argv=None) -> int:
         deadline = time.monotonic() + args.connect_timeout
         missing = ['(not checked yet)']
         while missing:
-            died = [c for c in children if not c.alive()]
-            if died:
-                raise BringupError(f'{died[0].name} exited with code {died[0].proc.returncode} '
-                                   f'while the graph was connecting; see {died[0].log_path}')
+            check_children(monitor, children, args.namespace)
             if stop_requested:
                 raise KeyboardInterrupt
             if time.monotonic() > deadline and not args.no_plant:
@@ -487,53 +556,31 @@ def run(argv=None) -> int:
             missing = monitor.missing_connections(expect)
         monitor.spin_for(0.5)    # endpoint matching trails the graph information slightly
         print('bringup: graph connected', flush=True)
-        monitor.send_reference(scenario)
-        # wait until the controller says it has the reference
+        monitor.heartbeat = HeartbeatMonitor(args.heartbeat_timeout)
+        now = time.monotonic()
+        for c in children:
+            monitor.heartbeat.start(node_name(c.name, args.namespace), now)
         ctl = node_name('impedance_controller', args.namespace)
-        deadline = time.monotonic() + 10.0
-        while 'reference' not in monitor.diag.get(ctl, {}).get('_message', ''):
-            if time.monotonic() > deadline:
-                raise BringupError('the controller did not acknowledge the reference')
-            monitor.spin_for(0.05)
-        print(f'bringup: controller: {monitor.diag[ctl]["_message"]}', flush=True)
+        if args.no_plant and not args.send_reference:
+            print('bringup: hardware mode: no reference sent (--send-reference sends the '
+                  "scenario's); the controller holds the pose it sees first and waits for a "
+                  f'reference on {contract.resolve(contract.REFERENCE, args.namespace)} '
+                  '(e.g. send_trajectory)', flush=True)
+        else:
+            monitor.send_reference(scenario)
+            # wait until the controller says it has the reference
+            deadline = time.monotonic() + 10.0
+            while 'reference' not in monitor.diag.get(ctl, {}).get('_message', ''):
+                if stop_requested:
+                    raise KeyboardInterrupt
+                check_children(monitor, children, args.namespace)
+                if time.monotonic() > deadline:
+                    raise BringupError('the controller did not acknowledge the reference')
+                monitor.spin_for(0.05)
+            print(f'bringup: controller: {monitor.diag[ctl]["_message"]}', flush=True)
         if not args.no_plant:
             print(f'bringup: {monitor.start_simulation(10.0)}', flush=True)
-        plant_key = node_name('plant', args.namespace)
-        last_print = 0.0
-        while True:
-            if stop_requested:
-                print(f'bringup: {signal.Signals(stop_requested[0]).name} received, stopping',
-                      flush=True)
-                # with a driver (--no-plant) a signal is the normal end of the run
-                code = 0 if args.no_plant else 128 + stop_requested[0]
-                break
-            died = [c for c in children if not c.alive()]
-            if died:
-                raise BringupError(f'{died[0].name} died (exit code {died[0].proc.returncode}); '
-                                   f'see {died[0].log_path}')
-            monitor.spin_for(0.1)
-            d = monitor.diag.get(plant_key, {})
-            now = time.monotonic()
-            if d and now - last_print > 2.0:
-                last_print = now
-                print(f'bringup: sim t = {float(d["sim_time"]):7.3f} s / {args.duration:g} s, '
-                      f'real-time factor {d["real_time_factor"]}, loop {d["loop_rate_hz"]} Hz, '
-                      f'late {d["late"]}, rejected {d["rejected"]}', flush=True)
-            if d.get('finished') == 'True':
-                print(f'bringup: simulation finished: {d["steps"]} steps in {d["wall_time"]} s '
-                      f'wall, loop {d["loop_rate_hz"]} Hz, real-time factor '
-                      f'{d["real_time_factor"]}, late {d["late"]}, latency median '
-                      f'{d["latency_median_ms"]} ms', flush=True)
-                with open(os.path.join(out, 'run.json'), 'w') as f:
-                    json.dump({'scenario': scenario.name, 'mode': args.mode,
-                               'rate_hz': float(args.rate), 'duration': float(args.duration),
-                               'namespace': args.namespace,
-                               'ros_domain_id': json_value(env.get('ROS_DOMAIN_ID', '0')),
-                               'plant': {k: json_value(v) for k, v in d.items()}},
-                              f, indent=2)
-                break
-            if args.wall_timeout and now - t_wall0 > args.wall_timeout:
-                raise BringupError(f'wall timeout of {args.wall_timeout:g} s reached')
+        code = supervise(monitor, children, args, stop_requested, out, scenario, env, t_wall0)
     except BringupError as exc:
         print(f'bringup: ERROR: {exc}', file=sys.stderr, flush=True)
         code = 1
@@ -549,11 +596,128 @@ def run(argv=None) -> int:
             signal.signal(s, h)
         print('bringup: all nodes stopped', flush=True)
 
-    if code == 0 and not args.no_report and not args.no_record:
+    want_report = args.report if args.no_plant else not args.no_report
+    if code == 0 and want_report and not args.no_record:
         from shoulder_sim import report
         rc = report.main([out])
         code = 0 if rc == 0 else 3
     return code
+
+
+class ChildFault(BringupError):
+    """A child died or hung: `child` names it."""
+
+    def __init__(self, child: 'Child', why: str):
+        super().__init__(f'{child.name} {why}; see {child.log_path}')
+        self.child = child
+
+
+def check_children(monitor: 'Monitor', children: list['Child'], namespace: str) -> None:
+    """Raise ChildFault for the first child that died, is stopped, or sent no heartbeat."""
+    for c in children:
+        if not c.alive():
+            raise ChildFault(c, f'died (exit code {c.proc.returncode})')
+    for c in children:
+        if process_state(c.proc.pid) == 'T':
+            raise ChildFault(c, 'is stopped (SIGSTOP or a debugger): hung')
+    if monitor.heartbeat is not None:
+        now = time.monotonic()
+        names = {node_name(c.name, namespace): c for c in children}
+        for name, age in monitor.heartbeat.overdue(now):
+            if name in names:
+                raise ChildFault(names[name], f'sent no heartbeat (/diagnostics) for {age:.1f} s '
+                                              f'(limit {monitor.heartbeat.timeout:g} s): hung')
+
+
+def make_hardware_safe(monitor: 'Monitor', children: list['Child'], args, fault) -> None:
+    """On a fault: the hardware side to its safe state before anything else stops."""
+    plant = next((c for c in children if c.name == 'plant'), None)
+    if plant is None:
+        print('bringup: hardware mode: the driver\'s command watchdog takes the machine to its '
+              'safe state (valves centred) when the commands stop', file=sys.stderr, flush=True)
+        return
+    if getattr(fault, 'child', None) is plant or not plant.alive():
+        return
+    print(f'bringup: {monitor.deactivate(node_name("plant", args.namespace))}', flush=True)
+
+
+def drain_recorder(monitor: 'Monitor', children: list['Child'], namespace: str) -> str:
+    """Wait (bounded) until the recorder has written what is still queued for it."""
+    if not any(c.name == 'recorder' for c in children):
+        return ''
+    key = node_name('recorder', namespace)
+    data = [contract.resolve(t.name, namespace) for t in contract.TOPICS
+            if t.name not in (contract.DIAGNOSTICS, contract.REFERENCE)]
+
+    def total():
+        d = monitor.diag.get(key, {})
+        return sum(int(d.get(f'count {t}', 0)) for t in data)
+    deadline = time.monotonic() + RECORDER_DRAIN_TIMEOUT
+    last, since = total(), time.monotonic()
+    while time.monotonic() < deadline:
+        monitor.spin_for(0.1)
+        now_total = total()
+        if now_total != last:
+            last, since = now_total, time.monotonic()
+        elif time.monotonic() - since > 3 * contract.HEARTBEAT_PERIOD:
+            return f'recorder: {last} data messages written'
+    return f'recorder still writing after {RECORDER_DRAIN_TIMEOUT:g} s ({last} data messages)'
+
+
+def supervise(monitor, children, args, stop_requested, out, scenario, env, t_wall0) -> int:
+    """Watch the running graph until the scenario ends, a signal, or a fault; returns the
+    exit code (raises ChildFault / BringupError for a fault)."""
+    plant_key = node_name('plant', args.namespace)
+    rec_key = node_name('recorder', args.namespace)
+    last_print = 0.0
+    cut_reported = False
+    while True:
+        if stop_requested:
+            print(f'bringup: {signal.Signals(stop_requested[0]).name} received, stopping',
+                  flush=True)
+            # with a driver (--no-plant) a signal is the normal end of the run
+            return 0 if args.no_plant else 128 + stop_requested[0]
+        monitor.spin_for(0.1)
+        try:
+            check_children(monitor, children, args.namespace)
+        except ChildFault as fault:
+            make_hardware_safe(monitor, children, args, fault)
+            raise
+        rec = monitor.diag.get(rec_key, {})
+        if rec.get('recording_cut') == 'True' and not cut_reported:
+            cut_reported = True
+            print(f'bringup: ERROR: {rec.get("_message")}; the run goes on without recording',
+                  file=sys.stderr, flush=True)
+        d = monitor.diag.get(plant_key, {})
+        now = time.monotonic()
+        if d and now - last_print > 2.0:
+            last_print = now
+            print(f'bringup: sim t = {float(d.get("sim_time", "nan")):7.3f} s / '
+                  f'{args.duration:g} s, real-time factor {d.get("real_time_factor")}, loop '
+                  f'{d.get("loop_rate_hz")} Hz, {d.get("_message", "")}', flush=True)
+        if d.get('finished') == 'True':
+            print(f'bringup: simulation finished: {d.get("steps")} steps in '
+                  f'{d.get("wall_time")} s wall, loop {d.get("loop_rate_hz")} Hz, real-time '
+                  f'factor {d.get("real_time_factor")}, latency median '
+                  f'{d.get("latency_median_ms")} ms', flush=True)
+            drained = drain_recorder(monitor, children, args.namespace)
+            if drained:
+                print(f'bringup: {drained}', flush=True)
+            with open(os.path.join(out, 'run.json'), 'w') as f:
+                json.dump({'scenario': scenario.name, 'mode': args.mode,
+                           'rate_hz': float(args.rate), 'duration': float(args.duration),
+                           'namespace': args.namespace,
+                           'ros_domain_id': json_value(env.get('ROS_DOMAIN_ID', '0')),
+                           'recording_cut': cut_reported,
+                           'plant': {k: json_value(v) for k, v in d.items()}},
+                          f, indent=2)
+            if cut_reported or monitor.diag.get(rec_key, {}).get('recording_cut') == 'True':
+                print('bringup: the recording was cut (see above): no report', file=sys.stderr,
+                      flush=True)
+                return EXIT_RECORDING_CUT
+            return 0
+        if args.wall_timeout and now - t_wall0 > args.wall_timeout:
+            raise BringupError(f'wall timeout of {args.wall_timeout:g} s reached')
 
 
 def main(argv=None):

@@ -129,6 +129,8 @@ class RecorderNode(Node):
             raise OSError(str(exc)) from exc
         self._latched = latched
         self._closed = False
+        self.cut_reason = ''          # set once a write failed (disk full, I/O error)
+        self.cut_at = None
         self._subscriptions_by_topic: dict[str, object] = {}
         self._pending: set[str] = set()
         try:
@@ -142,7 +144,12 @@ class RecorderNode(Node):
             raise ConfigurationError(str(exc)) from exc
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(min(flush_interval, 0.5), self.recorder.flush_if_due, clock=steady)
+        self.create_timer(min(flush_interval, 0.5), self._flush_if_due, clock=steady)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._diag_cls = DiagnosticArray
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              ri.DIAGNOSTICS_QOS)
+        ri.heartbeat_timer(self, self.publish_diagnostics)
         if self._pending:
             self.create_timer(0.5, self._discover, clock=steady)
         self.get_logger().info(
@@ -159,8 +166,13 @@ class RecorderNode(Node):
         logger = self.get_logger()
 
         def on_message(data: bytes, topic=topic):
+            if self.cut_reason:
+                return
             now = clock.now().nanoseconds
-            recorder.write(topic, data, now, now)
+            try:
+                recorder.write(topic, data, now, now)
+            except (OSError, RecordingError) as exc:
+                self._cut(exc, now)
 
         def on_incompatible(info, topic=topic):
             logger.warning(f'{topic}: a publisher offers QoS incompatible with the recorder\'s '
@@ -170,6 +182,45 @@ class RecorderNode(Node):
         self._subscriptions_by_topic[topic] = self.create_subscription(
             cls, topic, on_message, qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible))
+
+    def _flush_if_due(self) -> None:
+        if self.cut_reason:
+            return
+        try:
+            self.recorder.flush_if_due()
+        except (OSError, RecordingError) as exc:
+            self._cut(exc, self.get_clock().now().nanoseconds)
+
+    def _cut(self, exc: Exception, now_ns: int) -> None:
+        """A write failed (disk full, I/O error): stop recording, say so, keep the run going.
+
+        The file keeps every chunk flushed before the failure (read_recording recovers it);
+        the node goes on running (the control loop does not depend on it) and reports
+        `recording cut` at ERROR in /diagnostics until it is stopped."""
+        self.cut_reason = f'{type(exc).__name__}: {exc}'
+        self.cut_at = now_ns * 1e-9
+        self.get_logger().error(
+            f'recording cut at t = {self.cut_at:.3f} s: {self.cut_reason}; {self.output_path} '
+            'holds what was flushed before (read_recording recovers it); the run goes on '
+            'without recording')
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        """The heartbeat: per-topic counts; ERROR once the recording was cut."""
+        counts = self.recorder.counts
+        values = {f'count {t}': n for t, n in sorted(counts.items())}
+        values['messages'] = sum(counts.values())
+        values['output_path'] = self.output_path
+        values['recording_cut'] = bool(self.cut_reason)
+        if self.cut_reason:
+            values['cut_at'] = f'{self.cut_at:.6f}'
+        level = 2 if self.cut_reason else 0          # DiagnosticStatus ERROR / OK
+        arr = self._diag_cls()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [ri.diagnostic_status(
+            f'{self.get_namespace().rstrip("/")}/recorder', level,
+            f'recording cut: {self.cut_reason}' if self.cut_reason else 'recording', values)]
+        self.pub_diag.publish(arr)
 
     def _discover(self) -> None:
         if not self._pending:
@@ -193,7 +244,14 @@ class RecorderNode(Node):
         counts = self.recorder.counts
         if not self._closed:
             self._closed = True
-            self.recorder.close()
+            try:
+                self.recorder.close()
+            except (OSError, RecordingError) as exc:
+                if not self.cut_reason:
+                    self.cut_reason = f'{type(exc).__name__}: {exc}'
+                self.get_logger().error(f'closing {self.output_path} failed: {exc}; the file '
+                                        'holds what was flushed before (read_recording '
+                                        'recovers it)')
             total = sum(counts.values())
             self.get_logger().info(
                 f'closed {self.output_path}: {total} messages'

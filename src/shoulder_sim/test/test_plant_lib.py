@@ -174,51 +174,126 @@ def test_force_saturation(params, actuator_dynamics):
 
 
 # ---------------------------------------------------------------------------- end stops
+# With zero actuator force and the two stops of actuators 1, 2 engaged, one direction of motion
+# (a swing about y and z along the stops, 3.4 Hz) changes neither of the two stopped lengths to
+# first order, so nothing in the plant damps it. In exact arithmetic the symmetric drive below
+# never excites it; in floating point rounding does: the free flight before the impact amplifies
+# a 1e-17 asymmetry to 1e-5 rad/s with one BLAS kernel and not with another. A test of "settled
+# on the stop" must not depend on that, so the drive comes with a viscous environment,
+# tau_e = DRIVE + ENV_DAMPING theta_dot (held over each control period like any tau_e), that damps
+# every mode. At rest it exerts nothing: the static balance is that of DRIVE alone.
+DRIVE = np.array([-30.0, 0.0, 0.0])      # drives theta_x positive (eq. 14 sign)
+ENV_DAMPING = 1.0                         # [N m s]; the swing is then about critically damped
+
+
+def _stop_forces(sim, lengths):
+    """The plant's end-stop spring forces (no damper: at rest), [N], along each actuator."""
+    return sim.k_stop * (np.maximum(sim.l_min - lengths, 0.0) - np.maximum(lengths - sim.l_max, 0.0))
+
+
+def _static_residual(sim, theta):
+    """J^T F_stop - G - tau_e: zero in static balance (seed eq. 14 with theta_dot = 0, F = 0)."""
+    return (sim.kin.jacobian_theta(theta).T @ _stop_forces(sim, sim.kin.lengths(theta))
+            - sim.dynamics.gravity(theta) - DRIVE)
+
+
+def _residual_jacobian(sim, theta, h=1e-7):
+    cols = []
+    for a in range(3):
+        d = np.zeros(3)
+        d[a] = h
+        cols.append((_static_residual(sim, theta + d) - _static_residual(sim, theta - d)) / (2 * h))
+    return np.array(cols).T
+
+
+def _stored_energy(sim):
+    """T + U + DRIVE . theta + the stop springs' energy: only dampers change it [J]."""
+    pen = _penetration(sim.params, sim.kin.lengths(sim.theta))
+    return (sim.dynamics.kinetic_energy(sim.theta, sim.theta_dot)
+            + sim.dynamics.potential_energy(sim.theta) + float(DRIVE @ sim.theta)
+            + 0.5 * sim.k_stop * float(pen @ pen))
+
+
+def _env_step(sim, drive=DRIVE, dt=1e-3):
+    sim.step(np.zeros(4), drive + ENV_DAMPING * sim.theta_dot, dt)
+
+
 def test_end_stop_holds_the_actuator_at_its_limit(params):
     lo, hi = params.length_limits
-    tau_e = np.array([-30.0, 0.0, 0.0])        # drives theta_x positive (eq. 14 sign)
-    dt = 1e-3
     # without end stops the same drive takes actuators 1, 2 far below their minimum length
     free = PlantSimulator(params, substeps=4, actuator_dynamics=False, end_stop_stiffness=0.0)
     worst = 0.0
     for _ in range(400):
-        free.step(np.zeros(4), tau_e, dt)
+        _env_step(free)
         worst = max(worst, _penetration(params, free.kin.lengths(free.theta)).max())
         if worst > 0.02:
             break
     assert worst > 0.02
     sim = PlantSimulator(params, substeps=4, actuator_dynamics=False)
+    n_steps = 3000
     pen_before = 0.0
     contact = None
-    max_pen = 0.0
-    for k in range(3000):
-        sim.step(np.zeros(4), tau_e, dt)
+    v_max = 0.0
+    for k in range(n_steps):
+        _env_step(sim)
         pen = _penetration(params, sim.kin.lengths(sim.theta))
         if contact is None:
             if pen.max() == 0.0 and pen_before == 0.0:
                 assert not sim.end_stop_active, k          # nothing touches a stop yet
             if pen.max() > 0.0:
-                contact = k
+                contact, w_contact = k, _stored_energy(sim)
+        else:
+            # passive stop: from the impact on, only dampers act (the stop's, the environment's)
+            # and RK4 does not add energy to an oscillation (|R(i w h)| < 1), so the stored
+            # energy never exceeds its value at contact (the environment torque, held over a
+            # period, can return a little within a step: far less than the impact dissipates).
+            # That bounds the penetration: k p^2 / 2 <= W_contact - T - U - DRIVE . theta.
+            w = _stored_energy(sim)
+            assert w <= w_contact + 1e-12 * abs(w_contact), (k, w - w_contact)
+            room = w_contact - sim.dynamics.potential_energy(sim.theta) - float(DRIVE @ sim.theta)
+            assert pen.max() <= math.sqrt(2.0 * room / sim.k_stop) * (1 + 1e-9), (k, pen, room)
+            assert pen.max() < 5e-3          # small, also at the impact (the bound is ~5.4 mm)
         pen_before = pen.max()
-        max_pen = max(max_pen, pen.max())
+        v_max = max(v_max, np.abs(sim.theta_dot).max())
     assert contact is not None
     # settled on the stop of actuators 1 and 2 (lower limit), 3 and 4 free
     lengths = sim.kin.lengths(sim.theta)
     assert sim.end_stop_active
-    assert np.abs(sim.theta_dot).max() < 1e-9
     assert np.all(lengths[:2] < lo) and np.all(lengths[2:] > lo) and np.all(lengths < hi)
-    assert max_pen < 5e-3                     # a small penetration, also during the impact
-    # static balance: J^T (F + F_stop) = G + tau_e with F_stop_i = k (l_min - l_i) on 1, 2
+    # How settled it must be follows from the damping. Linearised about the rest point, the
+    # slowest mode decays at sigma_min (~21 /s; the one-sided stop damper counts with c / 2, it
+    # acts on half of each oscillation). The time after the impact must take the fastest speed of
+    # the run below v_tol, with a factor 2 on the exponent for the non-linear impact phase; v_tol
+    # itself is far above the rounding floor (a stop of k = 2e6 N/m resolves a length to one
+    # ulp, 6e-17 m: 1e-10 N, ~1e-13 rad/s per substep), so no kernel's rounding decides it.
+    v_tol = 1e-9
     j = sim.kin.jacobian_theta(sim.theta)
-    rhs = sim.dynamics.gravity(sim.theta) + tau_e
+    mass = sim.dynamics.mass_matrix(sim.theta)
+    damping = ENV_DAMPING * np.eye(3) + 0.5 * sim.c_stop * j[:2].T @ j[:2]
+    a = np.block([[np.zeros((3, 3)), np.eye(3)],
+                  [np.linalg.solve(mass, _residual_jacobian(sim, sim.theta)),
+                   -np.linalg.solve(mass, damping)]])
+    eig = np.linalg.eigvals(a)
+    sigma_min, omega_max = float(-eig.real.max()), float(np.abs(eig).max())
+    assert sigma_min * (sim.time - (contact + 1) * 1e-3) > 2 * math.log(v_max / v_tol), \
+        (sigma_min, v_max)
+    assert np.abs(sim.theta_dot).max() < v_tol
+    # static balance: J^T (F + F_stop) = G + tau_e with F = 0, F_stop_i = k (l_min - l_i) on 1, 2;
+    # what is left is the inertial and damping torque of the residual motion (<= v_tol)
+    rhs = sim.dynamics.gravity(sim.theta) + DRIVE
+    dynamic = (np.linalg.norm(mass, 2) * omega_max + np.linalg.norm(damping, 2)) * v_tol
+    assert np.linalg.norm(_static_residual(sim, sim.theta)) <= dynamic
+    assert dynamic < 1e-6 * np.linalg.norm(rhs)           # i.e. it is balanced to 1 ppm
     delta = np.linalg.lstsq(sim.k_stop * j[:2].T, rhs, rcond=None)[0]
     np.testing.assert_allclose(lo - lengths[:2], delta, rtol=1e-6)
-    assert np.linalg.norm(sim.k_stop * j[:2].T @ delta - rhs) <= 1e-9 * np.linalg.norm(rhs)
+    # symmetric drive, symmetric rest point (it is stable: the rounding that excites the swing
+    # has been damped out) -- the two stopped actuators share the load
+    assert abs(delta[0] - delta[1]) <= 1e-6 * abs(delta[0])
     # pull it back off the stop: the flag flips back
     for _ in range(200):
-        sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+        _env_step(sim, [60.0, 0.0, 0.0])
         if _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0:
-            sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+            _env_step(sim, [60.0, 0.0, 0.0])
             break
     assert _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0
     assert not sim.end_stop_active

@@ -8,9 +8,11 @@ Not a test module (pytest only collects test_*.py). The test modules load it wit
 (pytest runs with --import-mode=importlib, so test directories are not on sys.path).
 
 What one `RosGraph` gives a test:
-* its own ROS_DOMAIN_ID (1..200, never 0 or 11; derived from the pid and a counter, and
-  reserved with an flock so that concurrent test processes using these helpers never share
-  one) with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, set for the child processes and, before
+* its own ROS_DOMAIN_ID (by default in 1..200, never 0 or 11; the environment variable
+  SHOULDER_TEST_DOMAINS=LO-HI confines it to LO..HI, see allowed_domains; derived from the pid
+  and a counter, and reserved with an flock so that concurrent test processes using these
+  helpers never share one; ROS_DOMAIN_ID is not used) with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, set for the child processes and, before
   rclpy.init, in this process (restored afterwards);
 * the nodes under test as child processes started from their installed executables (the path
   `ros2 run` resolves), `--ros-args -r __ns:=/shoulder -p ...`, each in its own session, with
@@ -53,6 +55,9 @@ DIAGNOSTICS_TIMEOUT = 10.0  # the nodes publish /diagnostics at 1 Hz (wall time)
 STOP_TIMEOUT = 5.0          # SIGINT -> SIGKILL
 
 _EXCLUDED_DOMAINS = frozenset({0, 11})
+DOMAINS_ENV = 'SHOULDER_TEST_DOMAINS'
+DEFAULT_DOMAINS = (1, 200)
+MAX_DOMAIN_ID = 232          # the largest ROS_DOMAIN_ID DDS's port mapping allows
 
 
 def test_qos():
@@ -67,24 +72,61 @@ def test_qos():
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=1000, durability=DurabilityPolicy.VOLATILE)
-_DOMAINS = [d for d in range(1, 201) if d not in _EXCLUDED_DOMAINS]
 _domain_counter = itertools.count()
 _LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp')) / 'shoulder_test_domains'
 
 
 # ---------------------------------------------------------------------------- domain ids
+class DomainRangeError(ValueError):
+    """SHOULDER_TEST_DOMAINS is not a usable range of ROS domain ids."""
+
+
+def allowed_domains(value: str | None = None) -> list[int]:
+    """The domain ids the tests may use: SHOULDER_TEST_DOMAINS=LO-HI (or one id N), else 1-200.
+
+    Inclusive, within 1..232; 0 and 11 are never used. Raises DomainRangeError naming the
+    variable for anything else (not two integers, LO > HI, out of range, no usable id left).
+    """
+    if value is None:
+        value = os.environ.get(DOMAINS_ENV)
+    if value is None or value.strip() == '':
+        lo, hi = DEFAULT_DOMAINS
+    else:
+        m = re.fullmatch(r'\s*(\d+)\s*(?:-\s*(\d+)\s*)?', value)
+        if m is None:
+            raise DomainRangeError(
+                f'{DOMAINS_ENV}={value!r}: expected a range LO-HI of ROS domain ids '
+                f'(e.g. {DOMAINS_ENV}=120-160) or a single id')
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else lo
+        if lo > hi:
+            raise DomainRangeError(f'{DOMAINS_ENV}={value!r}: LO {lo} is larger than HI {hi}')
+        if lo < 1 or hi > MAX_DOMAIN_ID:
+            raise DomainRangeError(f'{DOMAINS_ENV}={value!r}: domain ids must lie in '
+                                   f'1..{MAX_DOMAIN_ID}')
+    domains = [d for d in range(lo, hi + 1) if d not in _EXCLUDED_DOMAINS]
+    if not domains:
+        raise DomainRangeError(f'{DOMAINS_ENV}={value!r}: no usable domain id (0 and 11 are '
+                               'never used)')
+    return domains
+
+
+allowed_domains()       # a bad SHOULDER_TEST_DOMAINS fails at import (collection), clearly
+
+
 def allocate_domain_id():
-    """(domain_id, lock file) : a free id in 1..200 (not 0, 11), held until the file is closed.
+    """(domain_id, lock file): a free id of allowed_domains(), held until the file is closed.
 
     The first candidate comes from os.getpid() and a per-process counter; an exclusive flock
     on <tmp>/shoulder_test_domains/<id>.lock skips ids another process of this test suite
     holds right now.
     """
+    domains = allowed_domains()
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    n = len(_DOMAINS)
+    n = len(domains)
     start = (os.getpid() * 7919 + next(_domain_counter) * 37) % n
     for i in range(n):
-        domain = _DOMAINS[(start + i) % n]
+        domain = domains[(start + i) % n]
         fh = open(_LOCK_DIR / f'{domain}.lock', 'a')
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -92,7 +134,8 @@ def allocate_domain_id():
             fh.close()
             continue
         return domain, fh
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..200')
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in {domains[0]}..{domains[-1]} (all {n} are '
+                       f'held by other test processes; widen {DOMAINS_ENV})')
 
 
 def ros_env(domain_id: int, base=None) -> dict:

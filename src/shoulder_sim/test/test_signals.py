@@ -2,12 +2,12 @@
 
 Each node is started from its installed executable in an isolated domain and sent SIGTERM
 (to its pid, as a process manager does), once idle and once while the test keeps it busy
-with its loop input. The time to exit and the exit code are recorded (record_property
-'sigterm_exit_s' / 'sigterm_exit_code', and printed). A node that exits with a non-zero code
-is reported as a warning. A node that does not exit within 10 s is a finding (warning); the
-test then asserts the escalation path instead: shoulder_sim.bringup.stop_all (SIGINT, then
-SIGTERM, then SIGKILL) must still remove it. That path is also tested deterministically on
-a stopped (SIGSTOP) node, which cannot react to SIGINT or SIGTERM.
+with its loop input. It must exit with code 0 within SIGTERM_DEADLINE. The time to exit and
+the exit code are recorded (record_property 'sigterm_exit_s' / 'sigterm_exit_code', and
+printed). A node that ignores SIGTERM fails the test (and is then removed by
+shoulder_sim.bringup.stop_all: SIGINT, SIGTERM, SIGKILL); that escalation path is tested
+deterministically on a stopped (SIGSTOP) node, which cannot react to SIGINT or SIGTERM. The
+checks themselves are tested on plain processes that ignore SIGTERM or die of it.
 """
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ import os
 import signal
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import pytest
@@ -25,12 +24,15 @@ import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 from shoulder_kinematics import contract  # noqa: E402
-from shoulder_kinematics import ros_interface as ri  # noqa: E402
-from shoulder_sim.bringup import Child, stop_all  # noqa: E402
+from shoulder_sim.bringup import STOP_TIMEOUTS, Child, stop_all  # noqa: E402
 
-pytestmark = pytest.mark.integration
-
-SIGTERM_TIMEOUT = 10.0
+# The deadline follows from the design. run_node's SIGTERM handler only sets a flag; the spin
+# loop sees it after at most one spin_once timeout (0.1 s) or the callback in progress (a loop
+# step: milliseconds), then shuts down the executor, the node and rclpy (well under 1 s).
+# bringup's stop_all allows a node STOP_TIMEOUTS[1] = 3 s after SIGTERM before it sends
+# SIGKILL: a node that needs longer loses its clean shutdown there, so that is the deadline
+# (30 times the design's 0.1 s, room for a loaded 2-core machine).
+SIGTERM_DEADLINE = STOP_TIMEOUTS[1]
 BUSY_OUTPUTS = 50           # answers seen before the signal: the node is really busy
 NODES = {
     'plant': ('shoulder_sim', 'plant', {'mode': 'lockstep', 'autostart': True,
@@ -109,32 +111,43 @@ def start_node(graph: rg.RosGraph, name: str):
     return child
 
 
-def sigterm(graph: rg.RosGraph, child: rg.NodeProcess, name: str, record_property,
-            driver: Driver | None = None):
-    """SIGTERM the node (its pid); keep driving it until it exits or 10 s pass."""
+def sigterm_and_wait(child: rg.NodeProcess, deadline: float, while_waiting=None):
+    """SIGTERM the child's pid; (exit code or None if still running, seconds) at the deadline."""
     t0 = time.monotonic()
     os.kill(child.pid, signal.SIGTERM)
-    while child.alive() and time.monotonic() - t0 < SIGTERM_TIMEOUT:
+    while child.alive() and time.monotonic() - t0 < deadline:
+        if while_waiting is not None:
+            while_waiting()
+        else:
+            time.sleep(0.005)
+    return child.returncode, time.monotonic() - t0
+
+
+def check_clean_exit(name: str, rc, elapsed: float, deadline: float, child: rg.NodeProcess,
+                     how: str = ''):
+    assert rc is not None, (f'{name} ignored SIGTERM{how}: still running {deadline:g} s after '
+                            f'it (elapsed {elapsed:.2f} s); log:\n{child.tail(10)}')
+    assert rc == 0, (f'{name} exited with code {rc} {elapsed:.2f} s after SIGTERM{how} '
+                     f'(expected 0: a clean shutdown); log:\n{child.tail(10)}')
+
+
+def sigterm(graph: rg.RosGraph, child: rg.NodeProcess, name: str, record_property,
+            driver: Driver | None = None):
+    """SIGTERM the node (its pid), keep driving it; it must exit cleanly within the deadline."""
+    def keep_going():
         if driver is not None:
             driver.drive()
         graph.spin_once(0.005)
-    elapsed = time.monotonic() - t0
-    rc = child.returncode
-    if rc is not None:
-        record_property('sigterm_exit_s', round(elapsed, 3))
-        record_property('sigterm_exit_code', rc)
-        print(f'{name}: exited {elapsed:.3f} s after SIGTERM, exit code {rc}')
-        if rc != 0:
-            warnings.warn(f'FINDING: {name} exited with code {rc} after SIGTERM '
-                          f'({"busy" if driver else "idle"}):\n{child.tail(10)}')
-        return rc
-    # the finding: it ignores SIGTERM. The escalation path must still remove it.
-    warnings.warn(f'FINDING: {name} did not exit within {SIGTERM_TIMEOUT:g} s of SIGTERM '
-                  f'({"busy" if driver else "idle"}); log:\n{child.tail(10)}')
-    print(f'{name}: still running {SIGTERM_TIMEOUT:g} s after SIGTERM: escalating')
-    record_property('sigterm_exit_s', None)
-    assert_escalation_removes(child, name)
-    return None
+    rc, elapsed = sigterm_and_wait(child, SIGTERM_DEADLINE, keep_going)
+    record_property('sigterm_exit_s', round(elapsed, 3) if rc is not None else None)
+    record_property('sigterm_exit_code', rc)
+    how = ' (busy)' if driver is not None else ' (idle)'
+    if rc is None:
+        print(f'{name}: still running {SIGTERM_DEADLINE:g} s after SIGTERM: escalating')
+        assert_escalation_removes(child, name)
+    else:
+        print(f'{name}: exited {elapsed:.3f} s after SIGTERM{how}, exit code {rc}')
+    check_clean_exit(name, rc, elapsed, SIGTERM_DEADLINE, child, how)
 
 
 def assert_escalation_removes(child: rg.NodeProcess, name: str):
@@ -149,13 +162,14 @@ def assert_escalation_removes(child: rg.NodeProcess, name: str):
     return messages
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize('name', list(NODES))
 def test_sigterm_idle(ros_graph, name, record_property):
     child = start_node(ros_graph, name)
     sigterm(ros_graph, child, name, record_property)
-    assert not child.alive()
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize('name', list(NODES))
 def test_sigterm_while_busy(ros_graph, name, record_property):
     child = start_node(ros_graph, name)
@@ -167,9 +181,9 @@ def test_sigterm_while_busy(ros_graph, name, record_property):
         return drv.out >= BUSY_OUTPUTS
     ros_graph.spin_until(busy, rg.STARTUP_TIMEOUT, f'{BUSY_OUTPUTS} answers from {name}')
     sigterm(ros_graph, child, name, record_property, driver=drv)
-    assert not child.alive()
 
 
+@pytest.mark.integration
 def test_stop_all_escalates_to_sigkill(ros_graph):
     """A node that cannot react (stopped) is removed by stop_all's SIGKILL step."""
     child = start_node(ros_graph, 'fk_estimator')
@@ -178,3 +192,35 @@ def test_stop_all_escalates_to_sigkill(ros_graph):
     assert child.returncode == -signal.SIGKILL
     assert any('SIGINT' in m and 'escalating' in m for m in messages), messages
     assert any('SIGTERM' in m and 'escalating' in m for m in messages), messages
+
+
+# ---------------------------------------------------------------------------- the checks can fail
+PLAIN = {   # plain Python children (no ROS) that print 'ready' and then wait
+    'ignores': 'import signal; signal.signal(signal.SIGTERM, signal.SIG_IGN)',
+    'dies': 'pass',                                     # SIGTERM's default action: killed
+    'exits_1': 'import signal, sys; signal.signal(signal.SIGTERM, lambda *a: sys.exit(1))',
+    'exits_0': 'import signal, sys; signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))',
+}
+
+
+@pytest.mark.parametrize('kind', list(PLAIN))
+def test_the_sigterm_check_detects_a_bad_exit(tmp_path, kind):
+    code = PLAIN[kind] + "; import time; print('ready', flush=True); time.sleep(60)"
+    child = rg.NodeProcess(kind, [sys.executable, '-c', code], tmp_path / f'{kind}.log',
+                           dict(os.environ))
+    try:
+        deadline = time.monotonic() + rg.STARTUP_TIMEOUT
+        while 'ready' not in child.log_text():
+            assert child.alive() and time.monotonic() < deadline, child.tail()
+            time.sleep(0.01)
+        rc, elapsed = sigterm_and_wait(child, 1.0)
+        if kind == 'exits_0':
+            check_clean_exit(kind, rc, elapsed, 1.0, child)
+            return
+        with pytest.raises(AssertionError) as info:
+            check_clean_exit(kind, rc, elapsed, 1.0, child)
+        expected = {'ignores': 'ignored SIGTERM', 'dies': f'code {-signal.SIGTERM}',
+                    'exits_1': 'code 1'}[kind]
+        assert expected in str(info.value), str(info.value)
+    finally:
+        child.stop(timeout=1.0)

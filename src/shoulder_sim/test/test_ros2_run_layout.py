@@ -1,12 +1,17 @@
 """The installed layout that `ros2 run <pkg> <exe>` relies on, and the package manifests.
 
-For every executable: <ament prefix of pkg>/lib/<pkg>/<exe> exists, is executable, names an
-existing Python interpreter in its shebang, and starts: the command-line tools answer
+The executables are read from each package's setup.py (entry_points['console_scripts']), so
+a new one is checked without editing this file. For every one: the installed metadata names
+the same entry point, <ament prefix of pkg>/lib/<pkg>/<exe> exists, is executable, names an
+existing Python interpreter in its shebang, and it starts: the command-line tools answer
 --help, the nodes come up in an isolated domain (startup log line or node in the graph) and
-exit within 10 s of SIGINT.
+exit with code 0 within 10 s of SIGINT. How to start one (tool or node, node name,
+parameters) is in HOW_TO_START; an executable missing there fails
+test_every_executable_says_how_it_starts.
 """
 from __future__ import annotations
 
+import ast
 import importlib.metadata
 import importlib.util
 import os
@@ -26,47 +31,86 @@ import rosgraph_helpers as rg  # noqa: E402
 from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 WORKSPACE = Path(__file__).resolve().parents[3]
-PACKAGES = ('shoulder_description', 'shoulder_kinematics', 'shoulder_impedance', 'shoulder_sim')
+PACKAGES = tuple(sorted(p.parent.name for p in (WORKSPACE / 'src').glob('*/package.xml')))
 
-# (package, executable, kind, node name, extra parameters)
-EXECUTABLES = [
-    ('shoulder_sim', 'plant', 'node', 'plant', {}),
-    ('shoulder_sim', 'bringup', 'cli', None, None),
-    ('shoulder_sim', 'recorder', 'node', 'recorder', {'output_path': '{tmp}/recording.mcap'}),
-    ('shoulder_sim', 'report', 'cli', None, None),
+
+def setup_py_console_scripts(package: str) -> dict[str, str]:
+    """{executable: 'module:function'} from src/<package>/setup.py (its setup() call's literal
+    entry_points={'console_scripts': [...]}), without running it."""
+    path = WORKSPACE / 'src' / package / 'setup.py'
+    tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'setup':
+            for kw in node.keywords:
+                if kw.arg == 'entry_points':
+                    eps = ast.literal_eval(kw.value)
+                    out = {}
+                    for line in eps.get('console_scripts', []):
+                        name, _, target = line.partition('=')
+                        out[name.strip()] = target.strip()
+                    return out
+            return {}
+    raise AssertionError(f'{path}: no setup() call')
+
+
+EXECUTABLES = [(pkg, exe, target) for pkg in PACKAGES
+               for exe, target in sorted(setup_py_console_scripts(pkg).items())]
+
+# How each executable is started here: ('cli',) answers --help; ('node', node name, extra
+# parameters) comes up in the graph and stops on SIGINT.
+HOW_TO_START = {
+    'plant': ('node', 'plant', {}),
+    'bringup': ('cli',),
+    'recorder': ('node', 'recorder', {'output_path': '{tmp}/recording.mcap'}),
+    'report': ('cli',),
     # a slow sample timer: this test is about starting and stopping, not load
-    ('shoulder_sim', 'driver_template', 'node', 'driver', {'rate_hz': 10.0}),
-    ('shoulder_kinematics', 'fk_estimator', 'node', 'fk_estimator', {}),
-    ('shoulder_kinematics', 'benchmark', 'cli', None, None),
-    ('shoulder_impedance', 'impedance_controller', 'node', 'impedance_controller', {}),
-    ('shoulder_impedance', 'send_trajectory', 'cli', None, None),
-]
-# may not be written yet: skipped (not failed) while their module is missing
-OPTIONAL = {'driver_template', 'send_trajectory'}
-DISTRIBUTIONS = {'shoulder_sim': 'shoulder-sim', 'shoulder_kinematics': 'shoulder-kinematics',
-                 'shoulder_impedance': 'shoulder-impedance'}
+    'driver_template': ('node', 'driver', {'rate_hz': 10.0}),
+    'fk_estimator': ('node', 'fk_estimator', {}),
+    'benchmark': ('cli',),
+    'impedance_controller': ('node', 'impedance_controller', {}),
+    'send_trajectory': ('cli',),
+}
 EXIT_TIMEOUT = 10.0
 
 
-def entry_point_module(package: str, exe: str) -> str | None:
-    """The module of the console_scripts entry point (from the installed metadata)."""
+def _of_kind(kind: str):
+    return [(pkg, exe) for pkg, exe, _ in EXECUTABLES
+            if HOW_TO_START.get(exe, (None,))[0] == kind]
+
+
+def test_every_executable_says_how_it_starts():
+    exes = [exe for _, exe, _ in EXECUTABLES]
+    assert len(exes) >= 9 and len(set(exes)) == len(exes), exes   # the parse found them
+    missing = sorted(set(exes) - set(HOW_TO_START))
+    assert not missing, (f'executables in a setup.py with no entry in HOW_TO_START (say how '
+                         f'to start them): {missing}')
+    stale = sorted(set(HOW_TO_START) - set(exes))
+    assert not stale, f'HOW_TO_START names executables no setup.py installs: {stale}'
+
+
+def installed_entry_point(package: str, exe: str) -> str | None:
+    """'module:function' of the console_scripts entry point in the installed metadata."""
     try:
-        dist = importlib.metadata.distribution(DISTRIBUTIONS[package])
+        dist = importlib.metadata.distribution(package)
     except importlib.metadata.PackageNotFoundError:
         return None
     for ep in dist.entry_points:
         if ep.group == 'console_scripts' and ep.name == exe:
-            return ep.module
+            return ep.value
     return None
 
 
 def resolved_executable(package: str, exe: str) -> str:
-    """Check the installed executable; skip an optional one whose module is missing."""
-    module = entry_point_module(package, exe)
-    if exe in OPTIONAL and (module is None or importlib.util.find_spec(module) is None):
-        pytest.skip(f'{package}/{exe}: module {module or "(no entry point)"} is not installed '
-                    'yet (optional executable: skipped until it is written)')
-    assert module is not None, f'no console_scripts entry point {exe!r} in {package}'
+    """Check the installed executable (none is optional); its path."""
+    target = setup_py_console_scripts(package).get(exe)
+    assert target is not None, f'{package}/setup.py has no console_scripts entry {exe!r}'
+    installed = installed_entry_point(package, exe)
+    assert installed is not None, (f'{package}: no installed console_scripts entry point '
+                                   f'{exe!r} (rebuild: bash scripts/setup.sh)')
+    assert installed.replace(' ', '') == target.replace(' ', ''), (
+        f'{package}/{exe}: installed entry point {installed!r}, setup.py says {target!r} '
+        '(rebuild)')
+    module = target.partition(':')[0].strip()
     assert importlib.util.find_spec(module) is not None, (
         f'{package}/{exe}: entry point module {module} is missing from the install')
     path = rg.executable_path(package, exe)
@@ -86,8 +130,12 @@ def resolved_executable(package: str, exe: str) -> str:
     return path
 
 
-@pytest.mark.parametrize('package,exe', [pytest.param(p, e, id=e) for p, e, kind, _, _
-                                         in EXECUTABLES if kind == 'cli'])
+@pytest.mark.parametrize('package,exe', [pytest.param(p, e, id=e) for p, e, _ in EXECUTABLES])
+def test_installed_layout(package, exe):
+    resolved_executable(package, exe)
+
+
+@pytest.mark.parametrize('package,exe', [pytest.param(p, e, id=e) for p, e in _of_kind('cli')])
 def test_cli_tool_answers_help(package, exe, tmp_path):
     path = resolved_executable(package, exe)
     domain, lock = rg.allocate_domain_id()      # --help should not touch ROS; isolated anyway
@@ -101,10 +149,10 @@ def test_cli_tool_answers_help(package, exe, tmp_path):
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize('package,exe,node_name,extra', [
-    pytest.param(p, e, n, x, id=e) for p, e, kind, n, x in EXECUTABLES if kind == 'node'])
-def test_node_starts_and_stops_on_sigint(ros_graph, package, exe, node_name, extra, tmp_path):
+@pytest.mark.parametrize('package,exe', [pytest.param(p, e, id=e) for p, e in _of_kind('node')])
+def test_node_starts_and_stops_on_sigint(ros_graph, package, exe, tmp_path):
     resolved_executable(package, exe)
+    _, node_name, extra = HOW_TO_START[exe]
     params = {k: (v.format(tmp=tmp_path) if isinstance(v, str) else v)
               for k, v in (extra or {}).items()}
     child = ros_graph.start(package, exe, params)
@@ -123,8 +171,7 @@ def test_node_starts_and_stops_on_sigint(ros_graph, package, exe, node_name, ext
     assert rc is not None, (f'{exe} still running {EXIT_TIMEOUT:g} s after SIGINT\n'
                             f'{ros_graph.logs()}')
     print(f'{exe}: exited {elapsed:.2f} s after SIGINT with code {rc}')
-    if rc != 0:
-        warnings.warn(f'{exe} exited with code {rc} after SIGINT (expected 0):\n{child.tail(12)}')
+    assert rc == 0, f'{exe} exited with code {rc} after SIGINT (expected 0):\n{child.tail(12)}'
 
 
 @pytest.mark.parametrize('package', PACKAGES)

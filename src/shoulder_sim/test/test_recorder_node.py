@@ -1,7 +1,8 @@
 """The installed recorder node for real: SIGINT, SIGTERM and SIGKILL while recording.
 
-Every process runs in its own ROS domain (40 + pid % 50) with localhost-only discovery and is
-killed in the fixture teardown (SIGINT, then SIGKILL after a timeout), also on failure.
+Every test runs in its own ROS domain (rosgraph_helpers' locked allocation, so concurrent
+test processes never share one) with localhost-only discovery; every process is killed in the
+fixture teardown (SIGINT, then SIGKILL after a timeout), also on failure.
 """
 from __future__ import annotations
 
@@ -11,10 +12,14 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
-from shoulder_sim.recording import read_recording, topic_arrays
+from shoulder_sim.recording import RecordingError, read_recording, topic_arrays
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import rosgraph_helpers as rg  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -36,7 +41,8 @@ PUBLISHER = textwrap.dedent('''
             print('no subscriber', file=sys.stderr)
             sys.exit(3)
         time.sleep(0.05)
-    time.sleep(0.3)    # let the match settle on both sides
+    # matched: the reliable writer now delivers every sample to that reader (and resends
+    # until it is acknowledged, which wait_for_all_acked below checks)
     for i in range(n):
         m = JointState()
         m.header.stamp.sec = 100 + i
@@ -55,26 +61,19 @@ PUBLISHER = textwrap.dedent('''
 
 
 def _executable():
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-    try:
-        path = os.path.join(get_package_prefix('shoulder_sim'), 'lib', 'shoulder_sim',
-                            'recorder')
-    except PackageNotFoundError:
-        pytest.skip('shoulder_sim is not installed (build and source the workspace)')
-    if not os.access(path, os.X_OK):
-        pytest.skip(f'{path} missing: build the workspace')
+    path = rg.executable_path('shoulder_sim', 'recorder')
+    assert os.access(path, os.X_OK), f'{path} missing: build the workspace (scripts/setup.sh)'
     return path
 
 
 @pytest.fixture
 def ros_env():
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(40 + os.getpid() % 50)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
-    return env
+    """The child environment in a domain reserved for this test (released at teardown)."""
+    domain, lock = rg.allocate_domain_id()
+    try:
+        yield rg.ros_env(domain)
+    finally:
+        lock.close()
 
 
 @pytest.fixture
@@ -152,9 +151,24 @@ def test_recorder_closes_the_file_on_signal(tmp_path, processes, ros_env, sig):
     _check_recording(path, truncated=False)
 
 
+def _flushed(path, topic='/shoulder/actuator_states') -> int:
+    """Messages of topic in the file's complete chunks so far (0 while there are none)."""
+    try:
+        return len(read_recording(path, [topic]).get(topic, []))
+    except RecordingError:          # no file yet, or not even the magic written
+        return 0
+
+
 def test_recorder_sigkill_keeps_the_flushed_messages(tmp_path, processes, ros_env):
     rec, path = _record(tmp_path, processes, ros_env, ('-p', 'flush_interval:=0.2'))
-    time.sleep(1.5)                  # > flush_interval: the wall-clock timer flushed the chunk
+    # the wall-clock timer writes the chunk in progress every 0.2 s: wait until the file holds
+    # every message in a complete chunk (the deadline is 50 flush intervals)
+    deadline = time.monotonic() + rg.MESSAGE_TIMEOUT
+    while (n := _flushed(path)) < N_MESSAGES:
+        assert rec.poll() is None, 'the recorder exited early'
+        assert time.monotonic() < deadline, (f'{n} of {N_MESSAGES} messages flushed to {path} '
+                                             f'after {rg.MESSAGE_TIMEOUT:g} s')
+        time.sleep(0.05)
     rec.kill()
     rec.communicate(timeout=10)
     assert rec.returncode == -signal.SIGKILL

@@ -18,12 +18,13 @@ import yaml
 
 from shoulder_impedance.gains import design_gains, hz_to_rad_s
 from shoulder_kinematics.rotation import generalized_from_base_torque
-from shoulder_sim.recording import read_recording, topic_arrays
+from shoulder_sim.recording import RecordingError, read_recording, topic_arrays
 
 pytestmark = pytest.mark.integration
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rosgraph_helpers as rg  # noqa: E402  (shared domain allocation, env, executable paths)
+from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
 
 exe = rg.executable_path
 ros_env = rg.ros_env
@@ -84,6 +85,14 @@ def procs(tmp_path):
     ps.kill_all()
     for n, _, log in ps.items:     # shown by pytest only when the test failed
         print(f'--- {n} ---\n{log.read_text()[-3000:]}')
+
+
+def _flushed(path: Path, topic: str) -> int:
+    """Messages of topic in the recording's complete chunks so far (0 before the first)."""
+    try:
+        return len(read_recording(str(path), [topic]).get(topic, []))
+    except RecordingError:          # not created yet, or not even the magic written
+        return 0
 
 
 def write_scenario(path: Path, *, duration, waypoints, pulses, noise=False):
@@ -152,10 +161,12 @@ def test_free_motion_and_constant_torque_through_bringup(procs, tmp_path):
     assert np.all(np.abs(measured - predicted) <= 0.02 * np.abs(predicted)), (measured, predicted)
 
 
-def test_hardware_swap_no_plant(procs, tmp_path):
+def test_hardware_swap_no_plant(procs, ros_graph, tmp_path):
     """Estimator + controller via bringup --no-plant against a plant started separately."""
-    dom = procs.domain()
-    env = ros_env(dom)
+    # the graph's domain (reserved), its child environment, and a probe node in a fresh
+    # context without rclpy's signal handlers; os.environ is restored at teardown
+    dom = ros_graph.domain_id
+    env = ros_graph.env
     sc = write_scenario(tmp_path / 'swap.yaml', duration=100.0,
                         waypoints=[(0.0, (0, 0, 0)), (1.0, (0.1, 0.05, -0.1))], pulses=[])
     out = tmp_path / 'hw'
@@ -166,38 +177,26 @@ def test_hardware_swap_no_plant(procs, tmp_path):
     procs.start('plant', [exe('shoulder_sim', 'plant'), '--ros-args', '-r', '__ns:=/shoulder',
                           '-p', 'mode:=realtime', '-p', 'rate_hz:=500.0', '-p', 'sensor_noise:=true',
                           '-p', 'noise_seed:=5', '-p', 'initial_theta:=[0.05, 0.0, 0.0]'], env)
-    import rclpy
     from sensor_msgs.msg import JointState
-    os.environ.update({'ROS_DOMAIN_ID': str(dom), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = rclpy.create_node('swap_probe', context=ctx)
-        from rclpy.executors import SingleThreadedExecutor
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        last = {}
-        node.create_subscription(JointState, '/shoulder/sim/true_state',
-                                 lambda m: last.__setitem__('true', m), 10)
-        node.create_subscription(JointState, '/shoulder/actuator_commands',
-                                 lambda m: last.__setitem__('cmd', m), 10)
-        deadline = time.monotonic() + 60.0
-        target = np.array([0.1, 0.05, -0.1])
-        ok = False
-        while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-            assert bringup.poll() is None, procs.log('bringup')[-3000:]
-            if 'true' in last and 'cmd' in last:
-                th = np.array(last['true'].position)
-                if np.allclose(th, target, atol=3e-3):
-                    ok = True
-                    break
-        assert ok, (f'platform did not reach {target}: last {last.get("true")}\n'
-                    + procs.log('bringup')[-2000:])
-        ex.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
+    node = ros_graph.init_ros('swap_probe')
+    last = {}
+    node.create_subscription(JointState, '/shoulder/sim/true_state',
+                             lambda m: last.__setitem__('true', m), 10)
+    node.create_subscription(JointState, '/shoulder/actuator_commands',
+                             lambda m: last.__setitem__('cmd', m), 10)
+    deadline = time.monotonic() + 60.0
+    target = np.array([0.1, 0.05, -0.1])
+    ok = False
+    while time.monotonic() < deadline:
+        ros_graph.spin_once(0.05)
+        assert bringup.poll() is None, procs.log('bringup')[-3000:]
+        if 'true' in last and 'cmd' in last:
+            th = np.array(last['true'].position)
+            if np.allclose(th, target, atol=3e-3):
+                ok = True
+                break
+    assert ok, (f'platform did not reach {target}: last {last.get("true")}\n'
+                + procs.log('bringup')[-2000:])
     bringup.send_signal(signal.SIGINT)
     bringup.wait(timeout=30)
     assert bringup.returncode == 0, procs.log('bringup')[-3000:]
@@ -226,12 +225,13 @@ def test_bringup_sigterm_stops_everything(procs, tmp_path):
     p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', 'free_motion',
                                 '--output-dir', str(tmp_path / 'o'), '--domain-id', str(dom),
                                 '--no-report'], ros_env(dom))
-    deadline = time.monotonic() + 60
-    while 'simulation' not in procs.log('bringup') and 'started in' not in procs.log('bringup'):
+    # running and recording: the recorder has flushed (every 0.5 s) a chunk with commands
+    recording = tmp_path / 'o' / 'recording.mcap'
+    deadline = time.monotonic() + 90
+    while (n := _flushed(recording, '/shoulder/actuator_commands')) == 0:
         assert time.monotonic() < deadline, procs.log('bringup')
         assert p.poll() is None, procs.log('bringup')
         time.sleep(0.2)
-    time.sleep(1.0)
     p.send_signal(signal.SIGTERM)
     p.wait(timeout=40)
     log = procs.log('bringup')
@@ -239,9 +239,9 @@ def test_bringup_sigterm_stops_everything(procs, tmp_path):
     assert 'all nodes stopped' in log
     out = subprocess.run(['pgrep', '-f', f'{tmp_path}/o/params.yaml'], capture_output=True, text=True)
     assert out.stdout.strip() == '', out.stdout
-    # the recording was finished on shutdown and opens
-    rec = read_recording(str(tmp_path / 'o' / 'recording.mcap'))
-    assert rec.counts()
+    # the recording was finished on shutdown and opens, with what was flushed before
+    rec = read_recording(str(recording), allow_truncated=False)
+    assert len(rec['/shoulder/actuator_commands']) >= n
 
 
 def test_bringup_refuses_a_bad_scenario(procs, tmp_path):

@@ -61,33 +61,90 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize('case', sorted(CASES))
-@pytest.mark.parametrize('dt,substeps', [(1e-3, 4), (5e-3, 1)])
-def test_matches_independent_fine_rk4(params, case, dt, substeps):
-    forces, tau_e = CASES[case]
-    theta0, theta_dot0 = np.array([0.05, -0.04, 0.02]), np.array([0.3, -0.2, 0.5])
-    t_end = 0.3
-    n = int(round(t_end / dt))
+THETA0, THETA_DOT0 = np.array([0.05, -0.04, 0.02]), np.array([0.3, -0.2, 0.5])
+T_END = 0.3
+
+
+def _amplification(dyn, forces, tau_e, t_end=T_END, h=5e-3, d=1e-7):
+    """How much this falling (unstable) motion amplifies a perturbation of its start by t_end:
+    the max-norm of the 6x6 sensitivity of (theta, theta_dot)(t_end), by perturbation."""
+    n = int(round(t_end / h))
+    th, thd = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n)
+    cols = []
+    for k in range(6):
+        x = np.zeros(6)
+        x[k] = d
+        th_p, thd_p = _rk4(dyn, THETA0 + x[:3], THETA_DOT0 + x[3:], forces, tau_e, h, n)
+        cols.append(np.concatenate([th_p - th, thd_p - thd]) / d)
+    return float(np.abs(np.array(cols).T).sum(axis=1).max())
+
+
+def _rounding_bound(dyn, forces, tau_e, n_substeps, scale):
+    """What rounding can add over n_substeps RK4 substeps of this motion: each substep's
+    result carries a few ulp of the state (4 eps |x|), and each such error grows by at most
+    the amplification to the end; summed without cancellation."""
+    amp = _amplification(dyn, forces, tau_e)
+    assert 1.0 < amp < 100.0, amp                    # it is unstable, but only mildly over 0.3 s
+    return 4.0 * np.finfo(float).eps * scale * amp * n_substeps
+
+
+def _plant_run(params, forces, tau_e, dt, substeps):
+    n = int(round(T_END / dt))
     sim = PlantSimulator(params, substeps=substeps, actuator_dynamics=False)
-    sim.reset(theta0, theta_dot0)
+    sim.reset(THETA0, THETA_DOT0)
     for _ in range(n):
         sim.step(forces, tau_e, dt)
         assert not sim.end_stop_active and not sim.saturated
         np.testing.assert_array_equal(sim.forces, forces)
-    assert sim.time == pytest.approx(t_end, rel=1e-12)
+    assert sim.time == pytest.approx(T_END, rel=1e-12)
+    return sim, n
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+@pytest.mark.parametrize('dt,substeps', [(1e-3, 4), (5e-3, 1), (1e-2, 4)])
+def test_matches_independent_fine_rk4(params, case, dt, substeps):
+    forces, tau_e = CASES[case]
+    sim, n = _plant_run(params, forces, tau_e, dt, substeps)
     dyn = ShoulderDynamics(params)
     h = dt / substeps
-    th_ref, thd_ref = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h / 10.0, 10 * n * substeps)
-    th_h, thd_h = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h, n * substeps)
+    th_ref, thd_ref = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h / 10.0, 10 * n * substeps)
+    th_h, thd_h = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n * substeps)
     # RK4's global error is C h^4: the step-h run is off the reference by E (the reference itself
-    # by E / 10^4), so the plant (RK4 with step h) must be within E (1 + 1e-4) plus rounding
+    # by E / 10^4). The plant is RK4 with step h: within 2 E (a factor 2 of margin) plus what
+    # rounding can do over the run (bounded from the motion's own amplification, not guessed:
+    # this body falls, so the rounding grows; at h = 0.25 ms that bound exceeds E itself)
     err_th, err_thd = np.abs(th_h - th_ref).max(), np.abs(thd_h - thd_ref).max()
     assert err_th < 1e-6 and err_thd < 1e-5       # the reference itself is meaningful
-    rounding = 1e-12
-    assert np.abs(sim.theta - th_ref).max() <= err_th * (1 + 1e-4) + rounding
-    assert np.abs(sim.theta_dot - thd_ref).max() <= err_thd * (1 + 1e-4) + rounding
+    scale = max(np.abs(th_ref).max(), np.abs(thd_ref).max())
+    # the plant's n * substeps substeps and the reference's ten times as many
+    rounding = _rounding_bound(dyn, forces, tau_e, 11 * n * substeps, scale)
+    assert np.abs(sim.theta - th_ref).max() <= 2.0 * err_th + rounding
+    assert np.abs(sim.theta_dot - thd_ref).max() <= 2.0 * err_thd + rounding
+    # the same scheme as the step-h RK4 written here, up to rounding
+    assert np.abs(sim.theta - th_h).max() <= rounding
+    assert np.abs(sim.theta_dot - thd_h).max() <= rounding
     # it moved: the check is not about a body at rest
-    assert np.abs(sim.theta - theta0).max() > 0.05
+    assert np.abs(sim.theta - THETA0).max() > 0.05
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_substeps_are_taken(params, case):
+    """At 10 ms with 4 substeps the method error is far above rounding: a plant that took fewer
+    substeps (an RK4 step of 5 or 10 ms) is outside the tolerance above."""
+    forces, tau_e = CASES[case]
+    dt, substeps = 1e-2, 4
+    sim, n = _plant_run(params, forces, tau_e, dt, substeps)
+    dyn = ShoulderDynamics(params)
+    h = dt / substeps
+    th_ref, thd_ref = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h / 10.0, 10 * n * substeps)
+    th_h, _ = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n * substeps)
+    scale = max(np.abs(th_ref).max(), np.abs(thd_ref).max())
+    tol = 2.0 * np.abs(th_h - th_ref).max() + _rounding_bound(dyn, forces, tau_e,
+                                                              11 * n * substeps, scale)
+    assert np.abs(sim.theta - th_ref).max() <= tol
+    for fewer in (1, 2):
+        th_f, _ = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, dt / fewer, n * fewer)
+        assert np.abs(th_f - th_ref).max() > 5.0 * tol, fewer
 
 
 @pytest.mark.parametrize('gravity', ['hanging', 'zero'])

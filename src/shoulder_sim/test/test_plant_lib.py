@@ -356,6 +356,31 @@ def test_end_stop_holds_the_actuator_at_its_limit(params):
     assert not sim.end_stop_active
 
 
+
+def test_the_swing_along_the_stops_is_undamped_without_the_environment(params):
+    """Why the test above needs ENV_DAMPING: on the rest point, a swing along both stopped
+    actuators (J_1 v = J_2 v = 0) keeps its energy; the environment damper removes it."""
+    sim = PlantSimulator(params, substeps=4, actuator_dynamics=False)
+    theta = np.array([1.02, 0.0, 0.0])     # on both stops, near the rest point; Newton from here
+    for _ in range(20):
+        theta = theta - np.linalg.solve(_residual_jacobian(sim, theta),
+                                        _static_residual(sim, theta))
+    assert np.linalg.norm(_static_residual(sim, theta)) < 1e-9 * np.linalg.norm(DRIVE)
+    swing = np.linalg.svd(sim.kin.jacobian_theta(theta)[:2])[2][-1]   # null direction of J_1,2
+    sim.reset(theta)
+    w_rest = _stored_energy(sim)
+    # (energies: w0 = 1.2e-6 J against rounding of ~1e-14 J in the stored energy)
+    for env_damping, check in ((0.0, lambda r: r > 0.99), (ENV_DAMPING, lambda r: abs(r) < 1e-6)):
+        sim.reset(theta, 1e-2 * swing)
+        w0 = _stored_energy(sim) - w_rest
+        assert w0 > 0.0
+        for _ in range(1000):
+            sim.step(np.zeros(4), DRIVE + env_damping * sim.theta_dot, 1e-3)
+            assert sim.end_stop_active                 # it stays on both stops
+        ratio = (_stored_energy(sim) - w_rest) / w0
+        assert check(ratio), (env_damping, ratio)
+
+
 # ---------------------------------------------------------------------------- sensors
 def _samples(params, seed, n, noise=True):
     sim = PlantSimulator(params, noise=noise, seed=seed, actuator_dynamics=False)

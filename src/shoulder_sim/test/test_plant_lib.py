@@ -61,33 +61,90 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize('case', sorted(CASES))
-@pytest.mark.parametrize('dt,substeps', [(1e-3, 4), (5e-3, 1)])
-def test_matches_independent_fine_rk4(params, case, dt, substeps):
-    forces, tau_e = CASES[case]
-    theta0, theta_dot0 = np.array([0.05, -0.04, 0.02]), np.array([0.3, -0.2, 0.5])
-    t_end = 0.3
-    n = int(round(t_end / dt))
+THETA0, THETA_DOT0 = np.array([0.05, -0.04, 0.02]), np.array([0.3, -0.2, 0.5])
+T_END = 0.3
+
+
+def _amplification(dyn, forces, tau_e, t_end=T_END, h=5e-3, d=1e-7):
+    """How much this falling (unstable) motion amplifies a perturbation of its start by t_end:
+    the max-norm of the 6x6 sensitivity of (theta, theta_dot)(t_end), by perturbation."""
+    n = int(round(t_end / h))
+    th, thd = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n)
+    cols = []
+    for k in range(6):
+        x = np.zeros(6)
+        x[k] = d
+        th_p, thd_p = _rk4(dyn, THETA0 + x[:3], THETA_DOT0 + x[3:], forces, tau_e, h, n)
+        cols.append(np.concatenate([th_p - th, thd_p - thd]) / d)
+    return float(np.abs(np.array(cols).T).sum(axis=1).max())
+
+
+def _rounding_bound(dyn, forces, tau_e, n_substeps, scale):
+    """What rounding can add over n_substeps RK4 substeps of this motion: each substep's
+    result carries a few ulp of the state (4 eps |x|), and each such error grows by at most
+    the amplification to the end; summed without cancellation."""
+    amp = _amplification(dyn, forces, tau_e)
+    assert 1.0 < amp < 100.0, amp                    # it is unstable, but only mildly over 0.3 s
+    return 4.0 * np.finfo(float).eps * scale * amp * n_substeps
+
+
+def _plant_run(params, forces, tau_e, dt, substeps):
+    n = int(round(T_END / dt))
     sim = PlantSimulator(params, substeps=substeps, actuator_dynamics=False)
-    sim.reset(theta0, theta_dot0)
+    sim.reset(THETA0, THETA_DOT0)
     for _ in range(n):
         sim.step(forces, tau_e, dt)
         assert not sim.end_stop_active and not sim.saturated
         np.testing.assert_array_equal(sim.forces, forces)
-    assert sim.time == pytest.approx(t_end, rel=1e-12)
+    assert sim.time == pytest.approx(T_END, rel=1e-12)
+    return sim, n
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+@pytest.mark.parametrize('dt,substeps', [(1e-3, 4), (5e-3, 1), (1e-2, 4)])
+def test_matches_independent_fine_rk4(params, case, dt, substeps):
+    forces, tau_e = CASES[case]
+    sim, n = _plant_run(params, forces, tau_e, dt, substeps)
     dyn = ShoulderDynamics(params)
     h = dt / substeps
-    th_ref, thd_ref = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h / 10.0, 10 * n * substeps)
-    th_h, thd_h = _rk4(dyn, theta0, theta_dot0, forces, tau_e, h, n * substeps)
+    th_ref, thd_ref = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h / 10.0, 10 * n * substeps)
+    th_h, thd_h = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n * substeps)
     # RK4's global error is C h^4: the step-h run is off the reference by E (the reference itself
-    # by E / 10^4), so the plant (RK4 with step h) must be within E (1 + 1e-4) plus rounding
+    # by E / 10^4). The plant is RK4 with step h: within 2 E (a factor 2 of margin) plus what
+    # rounding can do over the run (bounded from the motion's own amplification, not guessed:
+    # this body falls, so the rounding grows; at h = 0.25 ms that bound exceeds E itself)
     err_th, err_thd = np.abs(th_h - th_ref).max(), np.abs(thd_h - thd_ref).max()
     assert err_th < 1e-6 and err_thd < 1e-5       # the reference itself is meaningful
-    rounding = 1e-12
-    assert np.abs(sim.theta - th_ref).max() <= err_th * (1 + 1e-4) + rounding
-    assert np.abs(sim.theta_dot - thd_ref).max() <= err_thd * (1 + 1e-4) + rounding
+    scale = max(np.abs(th_ref).max(), np.abs(thd_ref).max())
+    # the plant's n * substeps substeps and the reference's ten times as many
+    rounding = _rounding_bound(dyn, forces, tau_e, 11 * n * substeps, scale)
+    assert np.abs(sim.theta - th_ref).max() <= 2.0 * err_th + rounding
+    assert np.abs(sim.theta_dot - thd_ref).max() <= 2.0 * err_thd + rounding
+    # the same scheme as the step-h RK4 written here, up to rounding
+    assert np.abs(sim.theta - th_h).max() <= rounding
+    assert np.abs(sim.theta_dot - thd_h).max() <= rounding
     # it moved: the check is not about a body at rest
-    assert np.abs(sim.theta - theta0).max() > 0.05
+    assert np.abs(sim.theta - THETA0).max() > 0.05
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_substeps_are_taken(params, case):
+    """At 10 ms with 4 substeps the method error is far above rounding: a plant that took fewer
+    substeps (an RK4 step of 5 or 10 ms) is outside the tolerance above."""
+    forces, tau_e = CASES[case]
+    dt, substeps = 1e-2, 4
+    sim, n = _plant_run(params, forces, tau_e, dt, substeps)
+    dyn = ShoulderDynamics(params)
+    h = dt / substeps
+    th_ref, thd_ref = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h / 10.0, 10 * n * substeps)
+    th_h, _ = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, h, n * substeps)
+    scale = max(np.abs(th_ref).max(), np.abs(thd_ref).max())
+    tol = 2.0 * np.abs(th_h - th_ref).max() + _rounding_bound(dyn, forces, tau_e,
+                                                              11 * n * substeps, scale)
+    assert np.abs(sim.theta - th_ref).max() <= tol
+    for fewer in (1, 2):
+        th_f, _ = _rk4(dyn, THETA0, THETA_DOT0, forces, tau_e, dt / fewer, n * fewer)
+        assert np.abs(th_f - th_ref).max() > 5.0 * tol, fewer
 
 
 @pytest.mark.parametrize('gravity', ['hanging', 'zero'])
@@ -174,54 +231,154 @@ def test_force_saturation(params, actuator_dynamics):
 
 
 # ---------------------------------------------------------------------------- end stops
+# With zero actuator force and the two stops of actuators 1, 2 engaged, one direction of motion
+# (a swing about y and z along the stops, 3.4 Hz) changes neither of the two stopped lengths to
+# first order, so nothing in the plant damps it. In exact arithmetic the symmetric drive below
+# never excites it; in floating point rounding does: the free flight before the impact amplifies
+# a 1e-17 asymmetry to 1e-5 rad/s with one BLAS kernel and not with another. A test of "settled
+# on the stop" must not depend on that, so the drive comes with a viscous environment,
+# tau_e = DRIVE + ENV_DAMPING theta_dot (held over each control period like any tau_e), that damps
+# every mode. At rest it exerts nothing: the static balance is that of DRIVE alone.
+DRIVE = np.array([-30.0, 0.0, 0.0])      # drives theta_x positive (eq. 14 sign)
+ENV_DAMPING = 1.0                         # [N m s]; the swing is then about critically damped
+
+
+def _stop_forces(sim, lengths):
+    """The plant's end-stop spring forces (no damper: at rest), [N], along each actuator."""
+    return sim.k_stop * (np.maximum(sim.l_min - lengths, 0.0) - np.maximum(lengths - sim.l_max, 0.0))
+
+
+def _static_residual(sim, theta):
+    """J^T F_stop - G - tau_e: zero in static balance (seed eq. 14 with theta_dot = 0, F = 0)."""
+    return (sim.kin.jacobian_theta(theta).T @ _stop_forces(sim, sim.kin.lengths(theta))
+            - sim.dynamics.gravity(theta) - DRIVE)
+
+
+def _residual_jacobian(sim, theta, h=1e-7):
+    cols = []
+    for a in range(3):
+        d = np.zeros(3)
+        d[a] = h
+        cols.append((_static_residual(sim, theta + d) - _static_residual(sim, theta - d)) / (2 * h))
+    return np.array(cols).T
+
+
+def _stored_energy(sim):
+    """T + U + DRIVE . theta + the stop springs' energy: only dampers change it [J]."""
+    pen = _penetration(sim.params, sim.kin.lengths(sim.theta))
+    return (sim.dynamics.kinetic_energy(sim.theta, sim.theta_dot)
+            + sim.dynamics.potential_energy(sim.theta) + float(DRIVE @ sim.theta)
+            + 0.5 * sim.k_stop * float(pen @ pen))
+
+
+def _env_step(sim, drive=DRIVE, dt=1e-3):
+    sim.step(np.zeros(4), drive + ENV_DAMPING * sim.theta_dot, dt)
+
+
 def test_end_stop_holds_the_actuator_at_its_limit(params):
     lo, hi = params.length_limits
-    tau_e = np.array([-30.0, 0.0, 0.0])        # drives theta_x positive (eq. 14 sign)
-    dt = 1e-3
     # without end stops the same drive takes actuators 1, 2 far below their minimum length
     free = PlantSimulator(params, substeps=4, actuator_dynamics=False, end_stop_stiffness=0.0)
     worst = 0.0
     for _ in range(400):
-        free.step(np.zeros(4), tau_e, dt)
+        _env_step(free)
         worst = max(worst, _penetration(params, free.kin.lengths(free.theta)).max())
         if worst > 0.02:
             break
     assert worst > 0.02
     sim = PlantSimulator(params, substeps=4, actuator_dynamics=False)
+    n_steps = 3000
     pen_before = 0.0
     contact = None
-    max_pen = 0.0
-    for k in range(3000):
-        sim.step(np.zeros(4), tau_e, dt)
+    v_max = 0.0
+    for k in range(n_steps):
+        _env_step(sim)
         pen = _penetration(params, sim.kin.lengths(sim.theta))
         if contact is None:
             if pen.max() == 0.0 and pen_before == 0.0:
                 assert not sim.end_stop_active, k          # nothing touches a stop yet
             if pen.max() > 0.0:
-                contact = k
+                contact, w_contact = k, _stored_energy(sim)
+        else:
+            # passive stop: from the impact on, only dampers act (the stop's, the environment's)
+            # and RK4 does not add energy to an oscillation (|R(i w h)| < 1), so the stored
+            # energy never exceeds its value at contact (the environment torque, held over a
+            # period, can return a little within a step: far less than the impact dissipates).
+            # That bounds the penetration: k p^2 / 2 <= W_contact - T - U - DRIVE . theta.
+            w = _stored_energy(sim)
+            assert w <= w_contact + 1e-12 * abs(w_contact), (k, w - w_contact)
+            room = w_contact - sim.dynamics.potential_energy(sim.theta) - float(DRIVE @ sim.theta)
+            assert pen.max() <= math.sqrt(2.0 * room / sim.k_stop) * (1 + 1e-9), (k, pen, room)
+            assert pen.max() < 5e-3          # small, also at the impact (the bound is ~5.4 mm)
         pen_before = pen.max()
-        max_pen = max(max_pen, pen.max())
+        v_max = max(v_max, np.abs(sim.theta_dot).max())
     assert contact is not None
     # settled on the stop of actuators 1 and 2 (lower limit), 3 and 4 free
     lengths = sim.kin.lengths(sim.theta)
     assert sim.end_stop_active
-    assert np.abs(sim.theta_dot).max() < 1e-9
     assert np.all(lengths[:2] < lo) and np.all(lengths[2:] > lo) and np.all(lengths < hi)
-    assert max_pen < 5e-3                     # a small penetration, also during the impact
-    # static balance: J^T (F + F_stop) = G + tau_e with F_stop_i = k (l_min - l_i) on 1, 2
+    # How settled it must be follows from the damping. Linearised about the rest point, the
+    # slowest mode decays at sigma_min (~21 /s; the one-sided stop damper counts with c / 2, it
+    # acts on half of each oscillation). The time after the impact must take the fastest speed of
+    # the run below v_tol, with a factor 2 on the exponent for the non-linear impact phase; v_tol
+    # itself is far above the rounding floor (a stop of k = 2e6 N/m resolves a length to one
+    # ulp, 6e-17 m: 1e-10 N, ~1e-13 rad/s per substep), so no kernel's rounding decides it.
+    v_tol = 1e-9
     j = sim.kin.jacobian_theta(sim.theta)
-    rhs = sim.dynamics.gravity(sim.theta) + tau_e
+    mass = sim.dynamics.mass_matrix(sim.theta)
+    damping = ENV_DAMPING * np.eye(3) + 0.5 * sim.c_stop * j[:2].T @ j[:2]
+    a = np.block([[np.zeros((3, 3)), np.eye(3)],
+                  [np.linalg.solve(mass, _residual_jacobian(sim, sim.theta)),
+                   -np.linalg.solve(mass, damping)]])
+    eig = np.linalg.eigvals(a)
+    sigma_min, omega_max = float(-eig.real.max()), float(np.abs(eig).max())
+    assert sigma_min * (sim.time - (contact + 1) * 1e-3) > 2 * math.log(v_max / v_tol), \
+        (sigma_min, v_max)
+    assert np.abs(sim.theta_dot).max() < v_tol
+    # static balance: J^T (F + F_stop) = G + tau_e with F = 0, F_stop_i = k (l_min - l_i) on 1, 2;
+    # what is left is the inertial and damping torque of the residual motion (<= v_tol)
+    rhs = sim.dynamics.gravity(sim.theta) + DRIVE
+    dynamic = (np.linalg.norm(mass, 2) * omega_max + np.linalg.norm(damping, 2)) * v_tol
+    assert np.linalg.norm(_static_residual(sim, sim.theta)) <= dynamic
+    assert dynamic < 1e-6 * np.linalg.norm(rhs)           # i.e. it is balanced to 1 ppm
     delta = np.linalg.lstsq(sim.k_stop * j[:2].T, rhs, rcond=None)[0]
     np.testing.assert_allclose(lo - lengths[:2], delta, rtol=1e-6)
-    assert np.linalg.norm(sim.k_stop * j[:2].T @ delta - rhs) <= 1e-9 * np.linalg.norm(rhs)
+    # symmetric drive, symmetric rest point (it is stable: the rounding that excites the swing
+    # has been damped out) -- the two stopped actuators share the load
+    assert abs(delta[0] - delta[1]) <= 1e-6 * abs(delta[0])
     # pull it back off the stop: the flag flips back
     for _ in range(200):
-        sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+        _env_step(sim, [60.0, 0.0, 0.0])
         if _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0:
-            sim.step(np.zeros(4), [60.0, 0.0, 0.0], dt)
+            _env_step(sim, [60.0, 0.0, 0.0])
             break
     assert _penetration(params, sim.kin.lengths(sim.theta)).max() == 0.0
     assert not sim.end_stop_active
+
+
+
+def test_the_swing_along_the_stops_is_undamped_without_the_environment(params):
+    """Why the test above needs ENV_DAMPING: on the rest point, a swing along both stopped
+    actuators (J_1 v = J_2 v = 0) keeps its energy; the environment damper removes it."""
+    sim = PlantSimulator(params, substeps=4, actuator_dynamics=False)
+    theta = np.array([1.02, 0.0, 0.0])     # on both stops, near the rest point; Newton from here
+    for _ in range(20):
+        theta = theta - np.linalg.solve(_residual_jacobian(sim, theta),
+                                        _static_residual(sim, theta))
+    assert np.linalg.norm(_static_residual(sim, theta)) < 1e-9 * np.linalg.norm(DRIVE)
+    swing = np.linalg.svd(sim.kin.jacobian_theta(theta)[:2])[2][-1]   # null direction of J_1,2
+    sim.reset(theta)
+    w_rest = _stored_energy(sim)
+    # (energies: w0 = 1.2e-6 J against rounding of ~1e-14 J in the stored energy)
+    for env_damping, check in ((0.0, lambda r: r > 0.99), (ENV_DAMPING, lambda r: abs(r) < 1e-6)):
+        sim.reset(theta, 1e-2 * swing)
+        w0 = _stored_energy(sim) - w_rest
+        assert w0 > 0.0
+        for _ in range(1000):
+            sim.step(np.zeros(4), DRIVE + env_damping * sim.theta_dot, 1e-3)
+            assert sim.end_stop_active                 # it stays on both stops
+        ratio = (_stored_energy(sim) - w_rest) / w0
+        assert check(ratio), (env_damping, ratio)
 
 
 # ---------------------------------------------------------------------------- sensors

@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from shoulder_kinematics import contract
 
@@ -501,3 +502,76 @@ def stamp_sec(ns: int) -> float:
 
 def finite(x) -> bool:
     return all(math.isfinite(v) for v in x)
+
+
+# ---------------------------------------------------------------------------- bringup runs
+class Procs:
+    """Processes started by a test; all are killed (process group) at teardown."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = tmp
+        self.items: list[tuple[str, subprocess.Popen, Path]] = []
+        self._domain_locks = []
+
+    def domain(self) -> int:
+        """A ROS_DOMAIN_ID reserved (flock) for this test until kill_all."""
+        dom, lock = allocate_domain_id()
+        self._domain_locks.append(lock)
+        return dom
+
+    def start(self, name, argv, env):
+        log = self.tmp / f'{name}.log'
+        p = subprocess.Popen(argv, stdout=open(log, 'w'), stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        self.items.append((name, p, log))
+        return p
+
+    def log(self, name) -> str:
+        for n, _, log in self.items:
+            if n == name:
+                return log.read_text()
+        return ''
+
+    def kill_all(self):
+        for sig, wait in ((signal.SIGINT, 8.0), (signal.SIGKILL, 5.0)):
+            for _, p, _ in self.items:
+                if p.poll() is None:
+                    try:
+                        os.killpg(p.pid, sig)
+                    except ProcessLookupError:
+                        pass
+            end = time.monotonic() + wait
+            while time.monotonic() < end and any(p.poll() is None for _, p, _ in self.items):
+                time.sleep(0.05)
+        for _, p, _ in self.items:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            p.wait()
+        for lock in self._domain_locks:
+            lock.close()
+
+
+@pytest.fixture
+def procs(tmp_path):
+    ps = Procs(tmp_path)
+    yield ps
+    ps.kill_all()
+    for n, _, log in ps.items:     # shown by pytest only when the test failed
+        print(f'--- {n} ---\n{log.read_text()[-3000:]}')
+
+
+def write_scenario(path: Path, *, duration, waypoints, pulses, noise=False):
+    tree = {
+        'name': path.stem, 'description': 'test scenario', 'duration': duration,
+        'control_rate_hz': 1000.0,
+        'reference': {'waypoints': [{'time': t, 'position': list(p)} for t, p in waypoints]},
+        'external_torque': {'pulses': [{'start': a, 'end': b, 'torque': list(tau)}
+                                       for a, b, tau in pulses]},
+        'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
+                      'desired_inertia': [0.5, 0.5, 0.1]},
+        'sensor_noise': {'enabled': noise, 'seed': 3},
+    }
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path

@@ -24,67 +24,11 @@ pytestmark = pytest.mark.integration
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rosgraph_helpers as rg  # noqa: E402  (shared domain allocation, env, executable paths)
-from rosgraph_helpers import ros_graph  # noqa: E402,F401  (pytest fixture)
+from rosgraph_helpers import procs, ros_graph  # noqa: E402,F401  (pytest fixtures)
+from rosgraph_helpers import write_scenario  # noqa: E402
 
 exe = rg.executable_path
 ros_env = rg.ros_env
-
-
-class Procs:
-    """Processes started by a test; all are killed (process group) at teardown."""
-
-    def __init__(self, tmp: Path):
-        self.tmp = tmp
-        self.items: list[tuple[str, subprocess.Popen, Path]] = []
-        self._domain_locks = []
-
-    def domain(self) -> int:
-        """A ROS_DOMAIN_ID reserved (flock) for this test until kill_all."""
-        dom, lock = rg.allocate_domain_id()
-        self._domain_locks.append(lock)
-        return dom
-
-    def start(self, name, argv, env):
-        log = self.tmp / f'{name}.log'
-        p = subprocess.Popen(argv, stdout=open(log, 'w'), stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, env=env, start_new_session=True)
-        self.items.append((name, p, log))
-        return p
-
-    def log(self, name) -> str:
-        for n, _, log in self.items:
-            if n == name:
-                return log.read_text()
-        return ''
-
-    def kill_all(self):
-        for sig, wait in ((signal.SIGINT, 8.0), (signal.SIGKILL, 5.0)):
-            for _, p, _ in self.items:
-                if p.poll() is None:
-                    try:
-                        os.killpg(p.pid, sig)
-                    except ProcessLookupError:
-                        pass
-            end = time.monotonic() + wait
-            while time.monotonic() < end and any(p.poll() is None for _, p, _ in self.items):
-                time.sleep(0.05)
-        for _, p, _ in self.items:
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            p.wait()
-        for lock in self._domain_locks:
-            lock.close()
-
-
-@pytest.fixture
-def procs(tmp_path):
-    ps = Procs(tmp_path)
-    yield ps
-    ps.kill_all()
-    for n, _, log in ps.items:     # shown by pytest only when the test failed
-        print(f'--- {n} ---\n{log.read_text()[-3000:]}')
 
 
 def _flushed(path: Path, topic: str) -> int:
@@ -93,21 +37,6 @@ def _flushed(path: Path, topic: str) -> int:
         return len(read_recording(str(path), [topic]).get(topic, []))
     except RecordingError:          # not created yet, or not even the magic written
         return 0
-
-
-def write_scenario(path: Path, *, duration, waypoints, pulses, noise=False):
-    tree = {
-        'name': path.stem, 'description': 'test scenario', 'duration': duration,
-        'control_rate_hz': 1000.0,
-        'reference': {'waypoints': [{'time': t, 'position': list(p)} for t, p in waypoints]},
-        'external_torque': {'pulses': [{'start': a, 'end': b, 'torque': list(tau)}
-                                       for a, b, tau in pulses]},
-        'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
-                      'desired_inertia': [0.5, 0.5, 0.1]},
-        'sensor_noise': {'enabled': noise, 'seed': 3},
-    }
-    path.write_text(yaml.safe_dump(tree, sort_keys=False))
-    return path
 
 
 def run_bringup(procs, tmp_path, scenario: Path, *extra, timeout=240.0):
@@ -171,8 +100,8 @@ def test_hardware_swap_no_plant(procs, ros_graph, tmp_path):
                         waypoints=[(0.0, (0, 0, 0)), (1.0, (0.1, 0.05, -0.1))], pulses=[])
     out = tmp_path / 'hw'
     bringup = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--no-plant', '--scenario',
-                                      str(sc), '--output-dir', str(out), '--domain-id', str(dom),
-                                      '--no-record'], env)
+                                      str(sc), '--send-reference', '--output-dir', str(out),
+                                      '--domain-id', str(dom), '--no-record'], env)
     # the "driver": the simulated plant with different parameters, started on its own, realtime
     procs.start('plant', [exe('shoulder_sim', 'plant'), '--ros-args', '-r', '__ns:=/shoulder',
                           '-p', 'mode:=realtime', '-p', 'rate_hz:=500.0', '-p', 'sensor_noise:=true',

@@ -47,6 +47,7 @@ setup(
             'driver_template = shoulder_sim.driver_template:main',
             'report = shoulder_sim.report:main',
             'recorder = shoulder_sim.recorder_node:main',
+            'fault_injector = shoulder_sim.fault_injector:main',
         ],
     },
 )

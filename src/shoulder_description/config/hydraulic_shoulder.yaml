@@ -68,6 +68,26 @@ actuators:
     value: 50.0
     unit: Hz
     source: "assumption (McGill report: torque-control bandwidth over 50 Hz)"
+  # The safe state, "valves centred": both chambers of each cylinder are closed, and the
+  # trapped oil holds the actuator at its length like a stiff spring, k = 2 beta_e A^2 / V
+  # (each chamber: pressure change beta_e A dx / V; two chambers act together). The plant's
+  # hold model and the README's "Safety and faults" section take these numbers.
+  piston_area:               # effective piston area A of each chamber (double-rod cylinder)
+    value: 3.8e-4
+    unit: m^2
+    source: "assumption (25 mm bore, 12 mm rod: 1500 N at about 4 MPa load pressure)"
+  chamber_volume:            # oil volume V of each chamber at mid-stroke, with its line
+    value: 6.9e-5
+    unit: m^3
+    source: "assumption (A times half the 0.31 m stroke, plus 1.0e-5 m^3 of line)"
+  oil_bulk_modulus:          # effective bulk modulus beta_e (oil, hoses, entrained air)
+    value: 1.0e+9
+    unit: Pa
+    source: "assumption (Merritt, Hydraulic Control Systems, 1967: effective 0.7-1.4 GPa)"
+  hold_damping:              # viscous damping of a locked actuator (seals, valve leakage)
+    value: 5.0e+3
+    unit: N*s/m
+    source: "assumption (gives the held platform's modes damping ratios of about 0.2-0.8)"
 
 sensors:
   length_noise_rms:          # LVDT

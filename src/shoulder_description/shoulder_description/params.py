@@ -40,6 +40,10 @@ _FIELDS: dict[str, tuple[tuple[str, ...], str]] = {
     'actuators.force_limits': (('N',), 'range'),
     'actuators.length_limits': (('m',), 'pos_range'),
     'actuators.force_bandwidth': (('Hz',), 'pos'),
+    'actuators.piston_area': (('m^2',), 'pos'),
+    'actuators.chamber_volume': (('m^3',), 'pos'),
+    'actuators.oil_bulk_modulus': (('Pa',), 'pos'),
+    'actuators.hold_damping': (('N*s/m',), 'nonneg'),
     'sensors.length_noise_rms': (('m',), 'nonneg'),
     'sensors.force_noise_rms': (('N',), 'nonneg'),
     'workspace.angle_limits': (('deg', 'rad'), 'angle_range'),
@@ -68,6 +72,10 @@ class ShoulderParameters:
     force_limits: tuple[float, float]  # [N]
     length_limits: tuple[float, float]  # [m]
     force_bandwidth: float             # [Hz]
+    piston_area: float                 # A, each chamber [m^2]
+    chamber_volume: float              # V, each chamber at mid-stroke [m^3]
+    oil_bulk_modulus: float            # beta_e [Pa]
+    hold_damping: float                # locked actuator's viscous damping [N s/m]
     length_noise_rms: float            # [m]
     force_noise_rms: float             # [N]
     angle_limits: tuple[float, float]  # [rad], same for theta_x, theta_y, theta_z
@@ -108,6 +116,15 @@ class ShoulderParameters:
     def force_time_constant(self) -> float:
         """First-order force-loop time constant 1/(2 pi f) [s]."""
         return 1.0 / (2.0 * math.pi * self.force_bandwidth)
+
+    @property
+    def hold_stiffness(self) -> float:
+        """Stiffness of an actuator locked by its oil column (valves centred) [N/m].
+
+        k = 2 beta_e A^2 / V: a displacement x changes one chamber's pressure by
+        +beta_e A x / V and the other's by -beta_e A x / V; both act on the piston area A.
+        """
+        return 2.0 * self.oil_bulk_modulus * self.piston_area ** 2 / self.chamber_volume
 
 
 def default_parameters_file() -> str:

@@ -90,7 +90,22 @@ def test_default_file_loads(params, default_tree):
     # every field's source is kept, keyed by its dotted name
     assert params.sources['body.mass'] == b['mass']['source']
     assert params.sources['workspace.angle_limits'] == lim['source']
-    assert len(params.sources) == 15
+    assert len(params.sources) == 19
+
+
+def test_hold_stiffness_from_the_oil_column(params, default_tree):
+    """k = 2 beta_e A^2 / V (valves centred), from the YAML's numbers."""
+    a = default_tree['actuators']
+    area, vol = _si(a['piston_area']), _si(a['chamber_volume'])
+    beta = _si(a['oil_bulk_modulus'])
+    assert params.piston_area == area and params.chamber_volume == vol
+    assert params.oil_bulk_modulus == beta
+    assert params.hold_damping == _si(a['hold_damping'])
+    # a piston displaced by x: one chamber's pressure rises by beta A x / V, the other's falls
+    # by as much; the force change on the piston is A times the pressure difference
+    x = 1e-6
+    dp = beta * area * x / vol
+    assert params.hold_stiffness == pytest.approx(2.0 * dp * area / x, rel=1e-12)
 
 
 def test_seed_workspace_is_plus_minus_30_degrees(params):
@@ -204,7 +219,8 @@ def test_missing_section_names_its_first_field(tree):
 
 @pytest.mark.parametrize('dotted', ['geometry.base_radius', 'geometry.attachment_half_distance',
                                     'geometry.passive_limb_length', 'body.mass',
-                                    'actuators.force_bandwidth'])
+                                    'actuators.force_bandwidth', 'actuators.piston_area',
+                                    'actuators.chamber_volume', 'actuators.oil_bulk_modulus'])
 @pytest.mark.parametrize('bad', [0.0, -0.1])
 def test_non_positive_value(tree, dotted, bad):
     _set(tree, dotted, bad)
@@ -212,7 +228,8 @@ def test_non_positive_value(tree, dotted, bad):
 
 
 @pytest.mark.parametrize('dotted', ['body.com_height', 'geometry.attachment_offset',
-                                    'sensors.length_noise_rms', 'sensors.force_noise_rms'])
+                                    'sensors.length_noise_rms', 'sensors.force_noise_rms',
+                                    'actuators.hold_damping'])
 def test_negative_value(tree, dotted):
     _set(tree, dotted, -1e-3)
     _raises(tree, dotted, 'negative')

@@ -1,108 +1,140 @@
 """driver_template: the skeleton of a real Hydraulic Shoulder hardware driver.
 
-A driver speaks the plant's side of the topic contract, so the estimator and the controller
-run unchanged against the real machine (start them with `bringup --no-plant`):
+A driver is a concrete class of `shoulder_sim.hardware_interface.HardwareInterface`, like the
+simulated plant: the base speaks the plant's side of the topic contract (actuator_states,
+external_torque, actuator_commands, /diagnostics), so the estimator and the controller run
+unchanged against the real machine (start them with `bringup --no-plant`), and every safety
+behaviour is inherited: command validation, force and rate limits, the command watchdog,
+stale/future refusal, command ownership, the safe state (valves centred) on every fault,
+diagnostics and the lifecycle. A driver writes only the three methods below, where the real
+I/O belongs (marked `REAL I/O`):
 
-* publish `actuator_states` (sensor_msgs/JointState; names actuator_1..4; position = LVDT
-  length [m]; effort = Hall-effect force [N]; header.stamp = the sample time) at the control
-  rate;
-* publish `external_torque` (geometry_msgs/WrenchStamped; torque about C in the base frame
-  [N m]; same stamp) if a torque sensor is fitted, else zeros;
-* subscribe `actuator_commands` (sensor_msgs/JointState; effort = force command [N]; stamp =
-  the sample it answers) and send the forces to the servo valves;
-* publish `/diagnostics`.
+* `read()`: the four LVDT lengths [m], the four Hall-effect forces [N] and, if a torque
+  sensor is fitted, the torque about C in the base frame [N m], stamped with the sample time;
+  raise (or return NaN) if the sensors cannot be read: the base goes to the safe state;
+* `write(forces)`: send four force set-points [N] to the servo-valve force loops;
+* `safe_state()`: centre the servo valves (zero spool opening): the oil columns lock the
+  actuators at their lengths. It must work whatever state the driver is in.
+and, if needed, `configure_hardware()` (open the I/O, check it; raise to refuse) and
+`cleanup_hardware()`.
 
-In this repository it reads from and writes to nothing but its topics: the places where real
-I/O belongs are marked `REAL I/O`. As shipped it publishes a fixed set of lengths (the
-platform at rest at theta = 0) so that a test can feed it, and it logs that it is a template.
+As shipped it talks to no hardware: `read()` returns the lengths of the platform at rest
+(theta = 0) and the last force set-points, and it logs that it is a template. With
+`fake_hardware: true` its I/O is a simulated machine instead (shoulder_sim.plant's physics,
+stepped in real time), so that the contract and fault tests, and a user, can exercise the
+inherited safety behaviour without a machine.
 """
 from __future__ import annotations
 
-import math
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
+import numpy as np
 
-from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.kinematics import ShoulderKinematics
+from shoulder_sim.hardware_interface import HardwareInterface, HardwareSample
 
 
-class DriverTemplate(Node):
+class TemplateIO:
+    """REAL I/O placeholders: replace the bodies with the machine's I/O."""
+
+    def __init__(self, params):
+        self.rest_lengths = ShoulderKinematics(params).lengths((0.0, 0.0, 0.0))
+        self.forces = np.zeros(4)
+        self.valves_centred = True
+
+    def read(self, stamp_ns: int) -> HardwareSample:
+        # REAL I/O: read the four LVDT lengths [m], Hall-effect forces [N], torque sensor [N m]
+        return HardwareSample(stamp_ns, self.rest_lengths.copy(), self.forces.copy(), np.zeros(3))
+
+    def write(self, forces) -> None:
+        # REAL I/O: send the force set-points [N] to the four servo-valve force loops
+        self.forces = np.array(forces, dtype=float)
+        self.valves_centred = False
+
+    def safe_state(self) -> None:
+        # REAL I/O: centre the four servo valves (zero spool opening)
+        self.valves_centred = True
+
+
+class FakeHardwareIO:
+    """A simulated machine behind the driver's I/O (fake_hardware: true): the plant's physics,
+    advanced by the wall time between two samples (actuator dynamics on, no noise)."""
+
+    def __init__(self, params, theta0, period: float):
+        from shoulder_sim.plant import PlantSimulator, hold_force
+        self.sim = PlantSimulator(params, substeps=2, actuator_dynamics=True, noise=False,
+                                  theta0=theta0)
+        self.sim.forces = hold_force(params, theta0)
+        self.period = period
+        self.command = None        # None: valves centred
+        self.sim.hold()
+
+    def read(self, stamp_ns: int) -> HardwareSample:
+        s = self.sim.sense()
+        return HardwareSample(stamp_ns, s.lengths, s.forces, np.zeros(3))
+
+    def write(self, forces) -> None:
+        self.sim.step(forces, np.zeros(3), self.period)
+
+    def safe_state(self) -> None:
+        self.sim.step_hold(np.zeros(3), self.period)
+
+
+class DriverTemplate(HardwareInterface):
+    status_name = 'driver'
+
     def __init__(self):
-        super().__init__('driver')
-        self.rate = ri.declare(self, 'rate_hz', 1000.0, 'sample rate [Hz]',
-                               float_range_=(1.0, 10000.0))
-        params_file = ri.declare(self, 'params_file', '',
-                                 'robot description YAML; empty: the installed default')
-        self.params = ri.load_description(params_file)
-        self.kin = ShoulderKinematics(self.params)
-        self.f_min, self.f_max = self.params.force_limits
-        self.pub_states = self.create_publisher(JointState, contract.ACTUATOR_STATES, ri.PUBLISH_QOS)
-        self.pub_torque = self.create_publisher(WrenchStamped, contract.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, contract.ACTUATOR_COMMANDS, self.on_command, ri.LOOP_QOS)
-        self.commands = 0
-        self.rejected = 0
-        self.last_forces = [0.0] * 4
-        self.create_timer(1.0 / self.rate, self.sample)
-        self.create_timer(1.0, self.publish_diagnostics)
-        self.get_logger().warn(
-            'driver_template: this is a TEMPLATE, not a driver: it talks to no hardware and '
-            'publishes the lengths of the platform at rest (theta = 0). Replace the REAL I/O '
-            'sections to drive the machine.')
+        super().__init__('driver', default_rate=1000.0)
+        self.fake = ri.declare(self, 'fake_hardware', False,
+                               'simulate the machine behind read/write/safe_state (tests, '
+                               'validation) instead of the REAL I/O placeholders')
+        self.theta0 = ri.declare(self, 'fake_initial_theta', [0.0, 0.0, 0.0],
+                                 'fake_hardware: initial orientation [rad]')
+        self.io = None
+        if not self.fake:
+            self.get_logger().warn(
+                'driver_template: this is a TEMPLATE, not a driver: it talks to no hardware and '
+                'publishes the lengths of the platform at rest (theta = 0). Replace the REAL I/O '
+                'sections to drive the machine.')
+        self.start()
 
-    def read_sensors(self):
-        """REAL I/O: read the four LVDT lengths [m] and Hall-effect forces [N] here."""
-        return self.kin.lengths((0.0, 0.0, 0.0)).tolist(), list(self.last_forces)
+    def configure_hardware(self):
+        if self.fake:
+            if len(self.theta0) != 3:
+                raise ValueError('fake_initial_theta must have 3 values')
+            self.io = FakeHardwareIO(self.params, self.theta0, self.dt)
+        else:
+            self.io = TemplateIO(self.params)
 
-    def read_torque_sensor(self):
-        """REAL I/O: read the external torque about C, base frame [N m], if a sensor is fitted."""
-        return (0.0, 0.0, 0.0)
+    def cleanup_hardware(self):
+        self.io = None
 
-    def write_forces(self, forces):
-        """REAL I/O: send the force set-points [N] to the four servo-valve force loops here."""
-        self.last_forces = list(forces)
+    # the three methods a real driver writes (here delegated to the I/O object)
+    def read(self) -> HardwareSample:
+        return self.io.read(self.get_clock().now().nanoseconds)
 
-    def sample(self):
-        stamp = self.get_clock().now().to_msg()
-        lengths, forces = self.read_sensors()
-        w = WrenchStamped()
-        w.header.stamp = stamp
-        w.header.frame_id = contract.BASE_FRAME
-        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = self.read_torque_sensor()
-        self.pub_torque.publish(w)
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = list(contract.ACTUATOR_NAMES)
-        js.position = [float(x) for x in lengths]
-        js.effort = [float(x) for x in forces]
-        self.pub_states.publish(js)
+    def write(self, forces) -> None:
+        self.io.write(forces)
 
-    def on_command(self, msg: JointState):
-        try:
-            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES, 'actuator_commands.effort')
-        except contract.MessageError as exc:
-            self.rejected += 1
-            self.get_logger().warn(f'command rejected, holding zero force: {exc}',
-                                   throttle_duration_sec=1.0)
-            self.write_forces([0.0] * 4)
-            return
-        self.commands += 1
-        self.write_forces([min(self.f_max, max(self.f_min, x)) for x in f])
+    def safe_state(self) -> None:
+        self.io.safe_state()
 
-    def publish_diagnostics(self):
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [ri.diagnostic_status(
-            f'{self.get_namespace().rstrip("/")}/driver',
-            DiagnosticStatus.WARN, 'template driver: no hardware',
-            {'commands': self.commands, 'rejected': self.rejected,
-             'last_forces': [round(x, 3) for x in self.last_forces if math.isfinite(x)]})]
-        self.pub_diag.publish(arr)
+    def safe_state_now(self):
+        if self.fake:
+            self.io.sim.hold()
+        else:
+            self.io.safe_state()
+
+    def hardware_values(self) -> dict:
+        v = {'fake_hardware': self.fake}
+        if self.fake and self.io is not None:
+            v['theta'] = ','.join(f'{x:.6f}' for x in self.io.sim.theta)
+            v['holding'] = self.io.sim.holding
+        elif self.io is not None:
+            v['valves_centred'] = self.io.valves_centred
+            v['last_forces'] = ','.join(f'{x:.3f}' for x in self.io.forces)
+        return v
 
 
 def main(argv=None):

@@ -7,6 +7,17 @@ limits, and reach the platform through a first-order force loop (time constant
 shoulder_kinematics (seed eq. 14) are integrated by fixed-step RK4 with `substeps` steps per
 control period. The actuator end stops (length_limits) act as stiff spring-dampers along the
 actuator. Sensors: LVDT lengths and Hall-effect forces with seeded Gaussian noise (switchable).
+
+The safe state, "valves centred" (`hold()` / `step_hold()`): each actuator is locked at its
+length l0 by the trapped oil; its force is F = F0 - k (l - l0) - c l_dot, F0 the force at the
+moment of locking (the trapped pressures), k = the description's hold_stiffness
+(2 beta_e A^2 / V) and c its hold_damping. The held platform is stiff: `step_hold` takes as
+many RK4 steps as the fastest held mode needs (h |lambda|_max <= HOLD_STEP_BOUND). The next
+`step()` with a force command leaves the hold; the force loop starts from the held force.
+
+A step that would leave the state non-finite, or whose mass matrix is not positive definite
+(a state the model cannot integrate), raises PlantStateError and leaves the state as it was:
+the plant never produces NaN.
 """
 from __future__ import annotations
 
@@ -16,6 +27,13 @@ import numpy as np
 
 from shoulder_description import ShoulderParameters
 from shoulder_kinematics.dynamics import ShoulderDynamics, solve_spd3
+
+
+HOLD_STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| of the held platform
+
+
+class PlantStateError(RuntimeError):
+    """The simulated state cannot be integrated further (the state is left unchanged)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +65,37 @@ class PlantSimulator:
         self.time = 0.0
         self.end_stop_active = False
         self.saturated = False
+        self.k_hold, self.c_hold = params.hold_stiffness, params.hold_damping
+        self.holding = False
+        self.hold_lengths = None      # l0 [m]
+        self.hold_forces = None       # F0 [N]
+        self.hold_substeps = self.substeps
+        self.hold_lambda = 0.0
+
+    # ------------------------------------------------------------------ safe state
+    def hold(self) -> None:
+        """Centre the valves: lock every actuator at its current length with its current force."""
+        if self.holding:
+            return
+        self.hold_lengths = self.kin.lengths(self.theta)
+        self.hold_forces = self.forces.copy()
+        self.holding = True
+
+    def hold_eigenvalue(self) -> float:
+        """Largest |eigenvalue| of the held platform linearised at the current state [1/s]."""
+        j = np.array(self.kin.jacobian_theta(self.theta))
+        m, _, _ = self.dynamics.model(self.theta, self.theta_dot)
+        kq = self.k_hold * j.T @ j
+        cq = self.c_hold * j.T @ j
+        a = np.block([[np.zeros((3, 3)), np.eye(3)],
+                      [-np.linalg.solve(m, kq), -np.linalg.solve(m, cq)]])
+        return float(np.abs(np.linalg.eigvals(a)).max())
+
+    def hold_force_now(self, theta, theta_dot) -> np.ndarray:
+        """The locked actuators' forces at (theta, theta_dot) [N]."""
+        ls, _, jt = self.kin._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))
+        l_dot = np.array(jt) @ theta_dot
+        return self.hold_forces - self.k_hold * (np.array(ls) - self.hold_lengths) - self.c_hold * l_dot
 
     def reset(self, theta, theta_dot=(0.0, 0.0, 0.0), forces=(0.0, 0.0, 0.0, 0.0), time=0.0):
         self.theta = np.array(theta, dtype=float)
@@ -57,6 +106,9 @@ class PlantSimulator:
     def _derivative(self, theta, theta_dot, forces, f_cmd, tau_e):
         ls, _, jt = self.kin._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))
         j = np.array(jt)
+        if self.holding:       # valves centred: the oil column's force, no force loop
+            forces = self.hold_forces - self.k_hold * (np.array(ls) - self.hold_lengths) \
+                - self.c_hold * (j @ theta_dot)
         f_total = forces.copy()
         stop = False
         if self.k_stop > 0.0:
@@ -71,20 +123,72 @@ class PlantSimulator:
         tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
         m, v, g = self.dynamics.model(theta, theta_dot)
         theta_ddot = solve_spd3(m, tau - v - g - tau_e)   # seed eq. 14
-        f_dot = (f_cmd - forces) / self.tau_f if self.tau_f > 0.0 else np.zeros(4)
+        if self.holding or self.tau_f <= 0.0:
+            f_dot = np.zeros(4)
+        else:
+            f_dot = (f_cmd - forces) / self.tau_f
         return theta_dot, theta_ddot, f_dot, stop
 
     def step(self, force_command, tau_e, dt: float) -> None:
-        """Advance by dt [s] holding force_command [N] and generalized tau_e [N m]."""
+        """Advance by dt [s] holding force_command [N] and generalized tau_e [N m].
+
+        Leaves the safe state (hold) if it was held: the force loop starts from the held force.
+        """
         f_cmd = np.clip(np.asarray(force_command, dtype=float), self.f_min, self.f_max)
-        self.saturated = bool(np.any(f_cmd != np.asarray(force_command, dtype=float)))
+        saturated = bool(np.any(f_cmd != np.asarray(force_command, dtype=float)))
+        if not np.all(np.isfinite(f_cmd)):
+            raise PlantStateError(f'force command not finite: {force_command!r}')
+        f0 = f_cmd.copy() if self.tau_f <= 0.0 else self.forces
+        self._integrate(f0, f_cmd, tau_e, dt, self.substeps, holding=False)
+        self.saturated = saturated
+
+    def step_hold(self, tau_e, dt: float) -> None:
+        """Advance by dt [s] in the safe state (valves centred; hold() if not yet held)."""
+        try:
+            if not self.holding:
+                self.hold()
+                # the held platform's fastest mode, linearised where it was locked (it barely
+                # moves while held)
+                self.hold_lambda = self.hold_eigenvalue()
+            lam = self.hold_lambda
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise PlantStateError(f'cannot linearise the held platform at theta = '
+                                  f'{self.theta.tolist()}: {exc}') from exc
+        if not np.isfinite(lam):
+            raise PlantStateError(f'held platform at theta = {self.theta.tolist()}: '
+                                  f'non-finite eigenvalue')
+        n = max(self.substeps, int(np.ceil(dt * lam / HOLD_STEP_BOUND)))
+        self.hold_substeps = n
+        self._integrate(self.forces, self.forces, tau_e, dt, n, holding=True)
+        self.saturated = False
+
+    def _integrate(self, f0, f_cmd, tau_e, dt, substeps, holding):
         tau_e = np.asarray(tau_e, dtype=float)
-        if self.tau_f <= 0.0:
-            self.forces = f_cmd.copy()
-        h = dt / self.substeps
-        th, thd, f = self.theta, self.theta_dot, self.forces
+        was_holding = self.holding
+        self.holding = holding
+        try:
+            th, thd, f, stop_any = self._rk4(f0, f_cmd, tau_e, dt, substeps)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError) as exc:
+            self.holding = was_holding
+            raise PlantStateError(
+                f'cannot integrate from theta = {self.theta.tolist()}, theta_dot = '
+                f'{self.theta_dot.tolist()}: {type(exc).__name__}: {exc}') from exc
+        if holding:
+            f = self.hold_force_now(th, thd)
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(thd)) and np.all(np.isfinite(f))):
+            self.holding = was_holding
+            raise PlantStateError(
+                f'the step from theta = {self.theta.tolist()}, theta_dot = '
+                f'{self.theta_dot.tolist()} gives a non-finite state')
+        self.theta, self.theta_dot, self.forces = th, thd, f
+        self.end_stop_active = stop_any
+        self.time += dt
+
+    def _rk4(self, f0, f_cmd, tau_e, dt, substeps):
+        h = dt / substeps
+        th, thd, f = self.theta, self.theta_dot, f0
         stop_any = False
-        for _ in range(self.substeps):
+        for _ in range(substeps):
             k1 = self._derivative(th, thd, f, f_cmd, tau_e)
             k2 = self._derivative(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1],
                                   f + 0.5 * h * k1[2], f_cmd, tau_e)
@@ -95,11 +199,9 @@ class PlantSimulator:
             thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
             f = f + (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
             stop_any = stop_any or k1[3]
-        if self.tau_f <= 0.0:
+        if self.tau_f <= 0.0 and not self.holding:
             f = f_cmd.copy()
-        self.theta, self.theta_dot, self.forces = th, thd, f
-        self.end_stop_active = stop_any
-        self.time += dt
+        return th, thd, f, stop_any
 
     def sense(self) -> SensorSample:
         lengths = self.kin.lengths(self.theta)

@@ -3,9 +3,15 @@
 Lockstep: the plant publishes sample k (/clock, external_torque, actuator_states,
 sim/true_state, all stamped k / rate_hz) and advances only once the command answering sample k
 arrives. The test answers each sample once it has it (so one command is in flight at a time:
-the plant's command subscription keeps only the newest) and checks the motion against the
-rigid-body dynamics of shoulder_kinematics integrated here (RK4 with the plant's substeps, and
-a finer RK4 as an independent check).
+the plant's command subscription keeps only the newest) and checks each step against the
+rigid-body dynamics of shoulder_kinematics integrated here: one step at a time from the
+published true state (the falling platform is unstable, so whole trajectories compared at
+rounding level would test the rounding), and the whole trajectory against a much finer RK4
+within RK4's own error estimate.
+
+The guard's release ramp and rate limit are configured out of the way here (release after one
+command, one-sample ramp, a rate limit no command reaches); test_hardware_faults.py and
+test_command_guard.py test them. Faults: the safe state (valves centred), never zero force.
 """
 from __future__ import annotations
 
@@ -34,7 +40,8 @@ DT_NS = 1_000_000
 LOCKSTEP = {'mode': 'lockstep', 'autostart': True, 'actuator_dynamics': False,
             'sensor_noise': False, 'initial_theta': THETA0,
             # generous: on a loaded machine no sample may time out in the dynamics tests
-            'command_timeout': 10.0}
+            'command_timeout': 10.0,
+            'release_count': 1, 'release_ramp_time': 0.0, 'force_rate_limit': 1.0e9}
 
 
 @pytest.fixture(scope='module')
@@ -48,27 +55,9 @@ def dyn(params):
 
 
 def rk4(dyn, theta0, forces_per_step, dt: float = DT, substeps: int = 2):
-    """theta, theta_dot after each step (index 0: the start) of theta_ddot =
+    """theta, theta_dot after each step (index 0: the start, at rest) of theta_ddot =
     forward_dynamics(theta, theta_dot, tau = (dl/dtheta)^T F), F held over each step."""
-    kin = dyn.kinematics
-    th, thd = np.array(theta0, float), np.zeros(3)
-    out_th, out_thd = [th], [thd]
-    h = dt / substeps
-    for force in forces_per_step:
-        force = np.asarray(force, float)
-
-        def f(th, thd):
-            return thd, dyn.forward_dynamics(th, thd, kin.jacobian_theta(th).T @ force)
-        for _ in range(substeps):
-            k1 = f(th, thd)
-            k2 = f(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1])
-            k3 = f(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1])
-            k4 = f(th + h * k3[0], thd + h * k3[1])
-            th = th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        out_th.append(th)
-        out_thd.append(thd)
-    return np.array(out_th), np.array(out_thd)
+    return rk4_from(dyn, theta0, np.zeros(3), forces_per_step, dt, substeps)
 
 
 class PlantHarness:
@@ -139,6 +128,51 @@ def check_stamps(h: PlantHarness, n: int):
         assert not c.duplicates, f'{name}: stamps published twice: {c.duplicates[:5]}'
 
 
+def one_step(dyn, theta, theta_dot, force, dt: float = DT, substeps: int = 2):
+    """The state after one period from (theta, theta_dot) with force held (same RK4)."""
+    th, thd = rk4_from(dyn, theta, theta_dot, [force], dt, substeps)
+    return th[-1], thd[-1]
+
+
+def rk4_from(dyn, theta0, theta_dot0, forces_per_step, dt: float = DT, substeps: int = 2):
+    kin = dyn.kinematics
+    th, thd = np.array(theta0, float), np.array(theta_dot0, float)
+    out_th, out_thd = [th], [thd]
+    h = dt / substeps
+    for force in forces_per_step:
+        force = np.asarray(force, float)
+
+        def f(th, thd):
+            return thd, dyn.forward_dynamics(th, thd, kin.jacobian_theta(th).T @ force)
+        for _ in range(substeps):
+            k1 = f(th, thd)
+            k2 = f(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1])
+            k3 = f(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1])
+            k4 = f(th + h * k3[0], thd + h * k3[1])
+            th = th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        out_th.append(th)
+        out_thd.append(thd)
+    return np.array(out_th), np.array(out_thd)
+
+
+# One step from the same state with the same scheme: the plant and the test differ only by
+# rounding (different evaluation order, BLAS kernels): a few ulps of |theta| ~ 0.1 rad and of
+# |theta_dot| ~ 1 rad/s, amplified by nothing over one 1 ms step.
+STEP_ATOL_THETA = 1e-13
+STEP_ATOL_RATE = 1e-11
+
+
+def check_single_steps(dyn, msgs, applied):
+    th, thd = true_arrays(msgs)
+    for k, force in enumerate(applied):
+        p_th, p_thd = one_step(dyn, th[k], thd[k], force)
+        np.testing.assert_allclose(th[k + 1], p_th, rtol=0, atol=STEP_ATOL_THETA,
+                                   err_msg=f'theta, step {k} -> {k + 1}')
+        np.testing.assert_allclose(thd[k + 1], p_thd, rtol=0, atol=STEP_ATOL_RATE,
+                                   err_msg=f'theta_dot, step {k} -> {k + 1}')
+
+
 # ---------------------------------------------------------------------------- lockstep
 def test_lockstep_zero_force_follows_the_dynamics(ros_graph, params, dyn):
     h = PlantHarness(ros_graph, LOCKSTEP)
@@ -147,12 +181,12 @@ def test_lockstep_zero_force_follows_the_dynamics(ros_graph, params, dyn):
     msgs = h.lockstep(n, zero)
     th, thd = true_arrays(msgs)
     check_stamps(h, n)
-    # the model: same scheme as the plant (RK4, 2 substeps per 1 ms period, force held)
-    ref_th, ref_thd = rk4(dyn, THETA0, [np.zeros(4)] * n)
+    # the model, one step at a time: same scheme as the plant (RK4, 2 substeps per 1 ms
+    # period, force held)
     np.testing.assert_allclose(th[0], THETA0, rtol=0, atol=0)
-    np.testing.assert_allclose(th, ref_th, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(thd, ref_thd, rtol=0, atol=1e-10)
+    check_single_steps(dyn, msgs, [np.zeros(4)] * n)
     assert np.abs(th[-1] - th[0]).max() > 0.05       # it really fell
+    ref_th, _ = rk4(dyn, THETA0, [np.zeros(4)] * n)
     # independent of the scheme: the true solution (RK4 at 1/16 of the step). RK4's global
     # error is C h^4, so err(h) ~= 16/15 |theta(h) - theta(h/2)|; allow twice that.
     half_th, _ = rk4(dyn, THETA0, [np.zeros(4)] * n, substeps=4)
@@ -177,85 +211,84 @@ def test_lockstep_zero_force_follows_the_dynamics(ros_graph, params, dyn):
     assert rg.count(d, 'late') == 0 and rg.count(d, 'rejected') == 0
     assert rg.count(d, 'end_stop_steps') == 0 and rg.count(d, 'saturated_steps') == 0
     assert rg.count(d, 'steps') >= n and d['mode'] == 'lockstep' and d['started'] == 'True'
+    assert d['guard_state'] == 'running' and d['_level'] == 0, d['_message']
     assert h.proc.alive()
 
 
-def test_lockstep_watchdog_steps_without_commands(ros_graph):
-    h = PlantHarness(ros_graph, dict(LOCKSTEP, command_timeout=0.2))
+def test_lockstep_timeout_enters_the_safe_state_and_keeps_stepping_held(ros_graph, params):
+    timeout = 0.3
+    h = PlantHarness(ros_graph, dict(LOCKSTEP, command_timeout=timeout,
+                                     initial_theta=[0.0, 0.0, 0.0]))
     h.connect()
+    f_hold = hold_force(params, [0.0, 0.0, 0.0])
     n = 20
-    # answer whatever sample is newest (if the watchdog stepped meanwhile, it moved on)
-    k = 0
-    while k < n:
-        newest = max(h.true.by_stamp) // DT_NS if h.true.by_stamp else None
-        if newest is None or newest < k:
-            ros_graph.spin_once(0.02)
-            ros_graph.check_children()
-            continue
-        h.command(newest * DT_NS, [0.0] * 4)
-        k = newest + 1
-        h.sample(k)
-    # stop answering: the plant steps anyway after command_timeout, and counts it as late
-    more = 3
-    h.sample(n + more, timeout=rg.MESSAGE_TIMEOUT + more * 0.2)
-    d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'late') >= more,
-                        what=f'plant diagnostics late >= {more}')
-    assert d['_level'] == 1                      # WARN: late steps
+    h.lockstep(n, lambda k: (f_hold, contract.ACTUATOR_NAMES))
+    # stop answering: after command_timeout wall seconds the plant goes safe (valves centred)
+    # and steps on at rate_hz, held
+    d = h.diag.wait_for(STATUS, lambda d: d['safe_cause'] == 'command_timeout',
+                        timeout=rg.DIAGNOSTICS_TIMEOUT + timeout,
+                        what='plant diagnostics safe_cause = command_timeout')
+    assert d['_level'] == 2 and 'command_timeout' in d['_message']
+    assert rg.count(d, 'late') >= 1 and d['guard_state'] == 'safe'
+    more = 200
+    h.true.wait_for_stamp((n + more) * DT_NS)
     check_stamps(h, n + more)                    # still exactly 1 ms per sample
-    # and lockstep resumes as soon as the newest sample is answered
-    newest = max(h.true.by_stamp) // DT_NS
-    h.command(newest * DT_NS, [0.0] * 4)
-    h.sample(newest + 1)
+    th = np.array([h.true.by_stamp[k * DT_NS].position for k in range(n + more + 1)])
+    # held: the platform stays where it was (an upright start: gravity's torque is nil there,
+    # so the hold changes nothing; test_hardware_faults.py adds an external torque)
+    assert np.abs(th - th[n]).max() < 1e-3
+    # the measured forces are the held ones, not zero
+    f = np.array(h.states.by_stamp[(n + more) * DT_NS].effort)
+    np.testing.assert_allclose(f, f_hold, rtol=0, atol=1.0)
+    # commands answering the newest sample are refused now: the safe state is latched
+    newest = max(h.true.by_stamp)
+    h.command(newest, f_hold)
+    d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'guard_refused_safe_state') >= 1,
+                        what='a command refused in the safe state')
+    assert d['guard_state'] == 'safe'
     assert h.proc.alive()
 
 
-def test_lockstep_bad_commands_are_rejected_and_hold_zero_force(ros_graph, params, dyn):
+def test_lockstep_malformed_commands_enter_the_safe_state_not_zero_force(ros_graph, params,
+                                                                          dyn):
     h = PlantHarness(ros_graph, LOCKSTEP)
     h.connect()
-    valid = np.array([40.0, -25.0, 35.0, -20.0])
+    valid = hold_force(params, THETA0) + np.array([40.0, -25.0, 35.0, -20.0])
+    n = 30
+    msgs = h.lockstep(n, lambda k: (valid, contract.ACTUATOR_NAMES))
+    check_single_steps(dyn, msgs, [valid] * n)
     nan = valid.copy()
     nan[1] = float('nan')
-    pattern = [
-        ('valid', valid, contract.ACTUATOR_NAMES),
-        ('NaN effort', nan, contract.ACTUATOR_NAMES),
-        ('valid', valid, contract.ACTUATOR_NAMES),
-        ('3 entries', valid[:3], contract.ACTUATOR_NAMES[:3]),
-        ('valid', valid, contract.ACTUATOR_NAMES),
-        ('unknown names', valid, ('actuator_1', 'actuator_2', 'actuator_3', 'actuator_7')),
-        ('inf effort', [np.inf, 0.0, 0.0, 0.0], contract.ACTUATOR_NAMES),
-    ]
-    n = 140
-
-    def answer(k):
-        _, effort, names = pattern[k % len(pattern)]
-        return effort, names
-    msgs = h.lockstep(n, answer)
-    check_stamps(h, n)
-    th, thd = true_arrays(msgs)
-    # a rejected command still answers its sample; the plant then holds zero force
-    applied = [valid if pattern[k % len(pattern)][0] == 'valid' else np.zeros(4)
-               for k in range(n)]
-    ref_th, ref_thd = rk4(dyn, THETA0, applied)
-    np.testing.assert_allclose(th, ref_th, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(thd, ref_thd, rtol=0, atol=1e-10)
-    # the check discriminates: pure zero force, or holding the last valid command instead of
-    # zero, would give a visibly different motion
-    zero_th, _ = rk4(dyn, THETA0, [np.zeros(4)] * n)
-    last_valid_th, _ = rk4(dyn, THETA0, [valid] * n)
-    assert np.abs(ref_th - zero_th).max() > 1e-5
-    assert np.abs(ref_th - last_valid_th).max() > 1e-5
-    # measured forces: the applied ones (actuator dynamics off)
-    for k in range(1, n + 1):
-        np.testing.assert_allclose(h.states.by_stamp[k * DT_NS].effort, applied[k - 1],
-                                   rtol=0, atol=0)
-    n_bad = sum(1 for k in range(n) if pattern[k % len(pattern)][0] != 'valid')
-    d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'rejected') >= n_bad
-                        and rg.count(d, 'commands') >= n - n_bad,
-                        what=f'plant diagnostics rejected = {n_bad}')
-    assert rg.count(d, 'rejected') == n_bad
-    assert rg.count(d, 'commands') == n - n_bad
-    assert rg.count(d, 'late') == 0 and rg.count(d, 'end_stop_steps') == 0
-    assert 'rejected' in d['last_error']
+    h.command(n * DT_NS, nan)
+    d = h.diag.wait_for(STATUS, lambda d: d['safe_cause'] == 'malformed_command',
+                        what='plant diagnostics safe_cause = malformed_command')
+    assert d['_level'] == 2 and 'not finite' in d['safe_detail']
+    assert rg.count(d, 'rejected') == 1
+    # held from here: the platform, falling and turning before, is caught by the oil columns
+    # within a few mrad and comes to rest (the held modes: 220-830 rad/s, damping ratios
+    # >= 0.2, so 0.3 s is many decay times); free, it would have gone on falling
+    more = 300
+    h.true.wait_for_stamp((n + more) * DT_NS)
+    check_stamps(h, n + more)
+    th = np.array([h.true.by_stamp[k * DT_NS].position for k in range(n, n + more + 1)])
+    thd_end = np.array(h.true.by_stamp[(n + more) * DT_NS].velocity)
+    assert np.abs(th - th[0]).max() < 1e-2
+    assert np.abs(thd_end).max() < 1e-3
+    free_th, _ = rk4_from(dyn, th[0], h.true.by_stamp[n * DT_NS].velocity, [valid] * more)
+    assert np.abs(free_th[-1] - th[0]).max() > 10 * np.abs(th - th[0]).max()
+    # the forces are the oil columns' (F = F0 - k (l - l0) - c l_dot, F0 the forces when the
+    # valves centred: the last valid command), and at rest they carry the load: (dl/dtheta)^T F
+    # balances gravity. Zero force would balance nothing.
+    kin = dyn.kinematics
+    s_n, s_end = h.states.by_stamp[n * DT_NS], h.states.by_stamp[(n + more) * DT_NS]
+    f_end = np.array(s_end.effort)
+    l_dot = kin.jacobian_theta(th[-1]) @ thd_end
+    expected = valid - params.hold_stiffness * (np.array(s_end.position) - np.array(s_n.position))
+    np.testing.assert_allclose(f_end, expected, rtol=0,
+                               atol=params.hold_damping * np.abs(l_dot).max() + 1e-6)
+    tau = kin.jacobian_theta(th[-1]).T @ f_end
+    g = dyn.gravity(th[-1])
+    np.testing.assert_allclose(tau, g, rtol=0, atol=0.05 * np.abs(g).max())
     assert h.proc.alive()
 
 
@@ -263,7 +296,7 @@ def test_lockstep_bad_commands_are_rejected_and_hold_zero_force(ros_graph, param
 def test_realtime_runs_without_commands_and_counts_them(ros_graph):
     rate = 200.0
     h = PlantHarness(ros_graph, {'mode': 'realtime', 'rate_hz': rate, 'autostart': True,
-                                 'sensor_noise': False})
+                                 'sensor_noise': False, 'release_count': 1000})
     h.connect()                          # autostart: a matched command publisher starts it
     period_ns = 5_000_000
     n = 30
@@ -286,7 +319,7 @@ def test_realtime_runs_without_commands_and_counts_them(ros_graph):
     d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'commands') >= 1,
                         what='plant diagnostics commands >= 1')
     assert rg.count(d, 'commands') <= sent
-    # a command answering a sample far in the past counts as stale
+    # a command answering a sample far in the past counts as stale (refused)
     h.command(0, [0.0] * 4)
     d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'stale') >= 1,
                         what='plant diagnostics stale >= 1')
@@ -294,5 +327,7 @@ def test_realtime_runs_without_commands_and_counts_them(ros_graph):
     # still running
     k_now = max(h.true.by_stamp) // period_ns
     h.true.wait_for_stamp((k_now + 10) * period_ns, timeout=rg.MESSAGE_TIMEOUT)
-    assert rg.count(d, 'late') == 0
+    # never released (release_count 1000): armed, holding, WARN saying so
+    d = h.diag.wait_for(STATUS, lambda d: 'armed' in d['_message'])
+    assert d['_level'] == 1 and d['guard_state'] == 'armed'
     assert h.proc.alive()

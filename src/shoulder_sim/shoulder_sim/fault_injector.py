@@ -1,0 +1,206 @@
+"""fault_injector: breaks one contract topic on purpose, to validate a hardware side (the
+plant, a driver) or any node before trusting it.
+
+Two modes (parameter `mode`):
+
+* relay: subscribe `input_topic` and republish each message on `topic` (a contract topic,
+  e.g. actuator_commands), faithfully until `start_time` and then with the fault `fault`
+  until `end_time` (0: for ever). Start the node being relayed with its topic remapped, e.g.
+  the controller with `-r actuator_commands:=actuator_commands_raw`, and the injector with
+  `input_topic:=actuator_commands_raw topic:=actuator_commands`.
+  Faults: drop (publish nothing), delay (republish `delay` wall seconds later), freeze
+  (republish the last message before the fault, with its stamp, at every input), corrupt_nan
+  (first effort/position value NaN), corrupt_size (one value missing), corrupt_names (an
+  unknown name), stale (restamp `stale_by` seconds earlier), future (restamp `stale_by`
+  seconds later), duplicate (publish every message twice).
+* impersonate: publish actuator_commands alongside the real controller from `start_time` to
+  `end_time`, as a second controller would: at every actuator_states sample, a command
+  answering it with `impersonate_forces`, its header.frame_id set to `impersonate_source`
+  (default: this node's own name, as an honest second controller would label itself).
+
+Times are wall seconds after the node started. Every fault is logged when it starts and ends,
+and /diagnostics (WARN while injecting) counts what was done. Message types are taken from the
+contract (sensor_msgs/JointState for actuator_states/actuator_commands/platform_state/
+sim/true_state, geometry_msgs/WrenchStamped for external_torque).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from shoulder_kinematics import contract
+from shoulder_kinematics import ros_interface as ri
+
+FAULTS = ('none', 'drop', 'delay', 'freeze', 'corrupt_nan', 'corrupt_size', 'corrupt_names',
+          'stale', 'future', 'duplicate')
+TYPES = {'sensor_msgs/msg/JointState': JointState,
+         'geometry_msgs/msg/WrenchStamped': WrenchStamped}
+
+
+class FaultInjector(Node):
+    def __init__(self):
+        super().__init__('fault_injector')
+        d = ri.declare
+        self.mode = d(self, 'mode', 'relay', 'relay | impersonate',
+                      additional='one of: relay, impersonate')
+        self.topic = d(self, 'topic', contract.ACTUATOR_COMMANDS,
+                       'relay: the contract topic published (relative to the namespace)')
+        self.input_topic = d(self, 'input_topic', '',
+                             'relay: the topic read (the relayed node publishes here)')
+        self.fault = d(self, 'fault', 'none', 'relay: the fault, one of ' + ', '.join(FAULTS),
+                       additional='one of: ' + ', '.join(FAULTS))
+        self.start_time = d(self, 'start_time', 0.0, 'wall s after start: the fault begins',
+                            float_range_=(0.0, 1e6))
+        self.end_time = d(self, 'end_time', 0.0, 'wall s after start: the fault ends; 0: never',
+                          float_range_=(0.0, 1e6))
+        self.delay = d(self, 'delay', 0.1, 'delay fault: wall seconds', float_range_=(0.0, 60.0))
+        self.stale_by = d(self, 'stale_by', 1.0, 'stale/future faults: restamp by [s]',
+                          float_range_=(0.0, 1e6))
+        self.forces = d(self, 'impersonate_forces', [0.0, 0.0, 0.0, 0.0],
+                        'impersonate: the force command [N] per actuator')
+        self.source = d(self, 'impersonate_source', '',
+                        'impersonate: header.frame_id of its commands; empty: this node\'s '
+                        'fully qualified name; "-": unlabelled')
+        if self.mode not in ('relay', 'impersonate'):
+            raise ri.fatal(self, f'mode must be relay or impersonate, got {self.mode!r}')
+        if self.fault not in FAULTS:
+            raise ri.fatal(self, f'fault must be one of {FAULTS}, got {self.fault!r}')
+        if self.end_time and self.end_time <= self.start_time:
+            raise ri.fatal(self, 'end_time must be 0 or after start_time')
+        self.t0 = time.monotonic()
+        self.counts = {'received': 0, 'published': 0, 'dropped': 0, 'corrupted': 0,
+                       'delayed': 0, 'impersonated': 0}
+        self.was_active = False
+        self.frozen = None
+        self.pending: list[tuple[float, object]] = []
+        if self.mode == 'relay':
+            if not self.input_topic:
+                raise ri.fatal(self, 'relay mode needs input_topic (where the relayed node '
+                                     'publishes)')
+            try:
+                type_name = contract.topic(self.topic).type
+            except KeyError as exc:
+                raise ri.fatal(self, str(exc)) from exc
+            if type_name not in TYPES:
+                raise ri.fatal(self, f'{self.topic}: type {type_name} cannot be relayed')
+            mtype = TYPES[type_name]
+            self.pub = self.create_publisher(mtype, self.topic, ri.PUBLISH_QOS)
+            self.create_subscription(mtype, self.input_topic, self.on_input, ri.RECORD_QOS)
+            self.create_timer(0.001, self.flush_delayed)
+            what = f'relay {self.input_topic} -> {self.topic}, fault {self.fault}'
+        else:
+            if len(self.forces) != 4 or not all(math.isfinite(x) for x in self.forces):
+                raise ri.fatal(self, 'impersonate_forces needs 4 finite values')
+            if self.source == '':
+                self.source = self.get_fully_qualified_name()
+            elif self.source == '-':
+                self.source = ''
+            self.pub = self.create_publisher(JointState, contract.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
+            self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_sample,
+                                     ri.LOOP_QOS)
+            what = (f'impersonate a controller on {contract.ACTUATOR_COMMANDS}: forces '
+                    f'{list(self.forces)}, source {self.source or "(unlabelled)"}')
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              ri.DIAGNOSTICS_QOS)
+        self.create_timer(0.5, self.publish_diagnostics)
+        self.get_logger().info(f'fault_injector: {what}, from {self.start_time:g} s to '
+                               f'{self.end_time:g} s (0: never ends)')
+
+    def active(self) -> bool:
+        t = time.monotonic() - self.t0
+        on = t >= self.start_time and (self.end_time == 0.0 or t < self.end_time)
+        if on != self.was_active:
+            self.was_active = on
+            self.get_logger().warn(f'fault {self.fault if self.mode == "relay" else "impersonate"} '
+                                   f'{"starts" if on else "ends"} at {t:.3f} s')
+        return on
+
+    # ------------------------------------------------------------------ relay
+    def on_input(self, msg):
+        self.counts['received'] += 1
+        if not self.active() or self.fault == 'none':
+            self.frozen = msg
+            self._publish(msg)
+            return
+        f = self.fault
+        if f == 'drop':
+            self.counts['dropped'] += 1
+        elif f == 'delay':
+            self.counts['delayed'] += 1
+            self.pending.append((time.monotonic() + self.delay, msg))
+        elif f == 'freeze':
+            self._publish(self.frozen if self.frozen is not None else msg)
+        elif f == 'duplicate':
+            self._publish(msg)
+            self._publish(msg)
+        else:
+            self.counts['corrupted'] += 1
+            self._publish(self.corrupt(copy.deepcopy(msg), f))
+
+    def corrupt(self, msg, f: str):
+        if f in ('stale', 'future'):
+            ns = contract.stamp_to_ns(msg.header.stamp)
+            ns += int(round(self.stale_by * 1e9)) * (1 if f == 'future' else -1)
+            msg.header.stamp = contract.ns_to_stamp(max(0, ns), type(msg.header.stamp))
+            return msg
+        if isinstance(msg, WrenchStamped):
+            if f == 'corrupt_nan':
+                msg.wrench.torque.x = float('nan')
+            return msg
+        field = 'effort' if len(msg.effort) else 'position'
+        values = list(getattr(msg, field))
+        if f == 'corrupt_nan' and values:
+            values[0] = float('nan')
+        elif f == 'corrupt_size':
+            values = values[:-1]
+        elif f == 'corrupt_names':
+            msg.name = list(msg.name[:-1]) + ['actuator_7']
+        setattr(msg, field, values)
+        return msg
+
+    def flush_delayed(self):
+        now = time.monotonic()
+        while self.pending and self.pending[0][0] <= now:
+            self._publish(self.pending.pop(0)[1])
+
+    def _publish(self, msg):
+        self.pub.publish(msg)
+        self.counts['published'] += 1
+
+    # ------------------------------------------------------------------ impersonate
+    def on_sample(self, msg: JointState):
+        if not self.active():
+            return
+        m = JointState()
+        m.header.stamp = msg.header.stamp
+        m.header.frame_id = self.source
+        m.name = list(contract.ACTUATOR_NAMES)
+        m.effort = [float(x) for x in self.forces]
+        self.pub.publish(m)
+        self.counts['impersonated'] += 1
+
+    def publish_diagnostics(self):
+        on = self.active()
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [ri.diagnostic_status(
+            f'{self.get_namespace().rstrip("/")}/fault_injector',
+            DiagnosticStatus.WARN if on else DiagnosticStatus.OK,
+            f'{"injecting" if on else "idle"}: {self.mode} {self.fault if self.mode == "relay" else ""}',
+            dict(self.counts))]
+        self.pub_diag.publish(arr)
+
+
+def main(argv=None):
+    sys.exit(ri.run_node(FaultInjector, argv if argv is not None else sys.argv))
+
+
+if __name__ == '__main__':
+    main()

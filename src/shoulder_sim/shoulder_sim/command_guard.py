@@ -66,8 +66,8 @@ REFUSAL_REASONS = ('inactive', 'safe_state', 'stale', 'future', 'out_of_order', 
 class GuardConfig:
     period_ns: int                      # the sample period [ns]
     force_limits: tuple[float, float]   # [N]
-    timeout_periods: int = 10           # watchdog [periods]
-    stale_periods: int = 10             # a command older than this [periods] is stale
+    timeout_periods: int = 20           # watchdog [periods]
+    stale_periods: int = 20             # a command older than this [periods] is stale
     force_rate_limit: float = 2.0e5     # |dF/dt| bound [N/s]
     release_count: int = 3              # consecutive valid commands that leave ARMED
     ramp_time: float = 0.05             # release ramp [s]
@@ -124,6 +124,7 @@ class CommandGuard:
         self.fault: Fault | None = None
         self.owner: str | None = config.owner or None
         self.publishers: list[str] = []
+        self.matched = 0                         # publishers matched now (set_publisher_count)
         self.foreign: set[str] = set()           # sources refused since activation
         self.current_ns: int | None = None       # the newest published sample
         self.measured: np.ndarray | None = None  # its measured forces
@@ -174,14 +175,21 @@ class CommandGuard:
 
     def set_publishers(self, names) -> None:
         """Fully qualified node names of the graph's actuator_commands publishers (one entry
-        per publisher endpoint)."""
+        per publisher endpoint; '' for an endpoint whose node is not known yet)."""
         self.publishers = list(names)
+
+    def set_publisher_count(self, n: int) -> None:
+        """The number of publishers matched by the subscription right now. It is known before
+        a new publisher's first message can arrive, while the names (from the graph) may lag:
+        an unlabelled command is attributable only if this is 1."""
+        self.matched = int(n)
 
     @property
     def other_publishers(self) -> list[str]:
+        names = [n or '(a node not yet named)' for n in self.publishers]
         if self.owner is None:
-            return self.publishers[1:]
-        others = [n for n in self.publishers if n != self.owner]
+            return names[1:]
+        others = [n for n in names if n != self.owner]
         if self.publishers.count(self.owner) > 1:
             others.append(f'{self.owner} (a second publisher of that name)')
         return others
@@ -210,18 +218,20 @@ class CommandGuard:
                     'actuator_commands: their commands cannot be told apart'))
                 return self._refuse('unattributable', self.fault.detail, entered)
         else:
-            if len(self.publishers) > 1:
+            n = max(len(self.publishers), self.matched)
+            if n > 1:
                 entered = self.enter_safe(SECOND_SOURCE, (
-                    f'an unlabelled command while {len(self.publishers)} nodes publish '
-                    f'actuator_commands ({", ".join(self.publishers)}): it cannot be attributed'))
+                    f'an unlabelled command while {n} publishers are matched on '
+                    f'actuator_commands ({", ".join(self.publishers) or "names not yet known"})'
+                    ': it cannot be attributed'))
                 return self._refuse('unattributable', self.fault.detail, entered)
-            if self.publishers:
+            name = self.publishers[0] if self.publishers else ''
+            if name:            # '' : the graph knows the endpoint, not yet its node's name
                 if self.owner is None:
-                    self.owner = self.publishers[0]
-                elif self.publishers[0] != self.owner:
-                    self.foreign.add(self.publishers[0])
-                    return self._refuse('foreign', (
-                        f'command from {self.publishers[0]!r}, owner is {self.owner!r}'))
+                    self.owner = name
+                elif name != self.owner:
+                    self.foreign.add(name)
+                    return self._refuse('foreign', f'command from {name!r}, owner is {self.owner!r}')
         if self.state == State.SAFE:
             return self._refuse('safe_state', 'in the safe state until re-activation')
         # --- validity

@@ -61,24 +61,31 @@ class FakeHardwareIO:
     """A simulated machine behind the driver's I/O (fake_hardware: true): the plant's physics,
     advanced by the wall time between two samples (actuator dynamics on, no noise)."""
 
-    def __init__(self, params, theta0, period: float):
+    def __init__(self, params, theta0, period: float, torque=(0.0, 0.0, 0.0),
+                 torque_start: float = 0.0):
         from shoulder_sim.plant import PlantSimulator, hold_force
         self.sim = PlantSimulator(params, substeps=2, actuator_dynamics=True, noise=False,
                                   theta0=theta0)
         self.sim.forces = hold_force(params, theta0)
         self.period = period
-        self.command = None        # None: valves centred
+        self.torque = np.array(torque, dtype=float)     # generalized [N m]
+        self.torque_start = float(torque_start)         # sim time [s]
         self.sim.hold()
 
+    def tau(self) -> np.ndarray:
+        return self.torque if self.sim.time >= self.torque_start else np.zeros(3)
+
     def read(self, stamp_ns: int) -> HardwareSample:
+        from shoulder_kinematics.rotation import base_from_generalized_torque
         s = self.sim.sense()
-        return HardwareSample(stamp_ns, s.lengths, s.forces, np.zeros(3))
+        return HardwareSample(stamp_ns, s.lengths, s.forces,
+                              base_from_generalized_torque(self.sim.theta, self.tau()))
 
     def write(self, forces) -> None:
-        self.sim.step(forces, np.zeros(3), self.period)
+        self.sim.step(forces, self.tau(), self.period)
 
     def safe_state(self) -> None:
-        self.sim.step_hold(np.zeros(3), self.period)
+        self.sim.step_hold(self.tau(), self.period)
 
 
 class DriverTemplate(HardwareInterface):
@@ -91,6 +98,12 @@ class DriverTemplate(HardwareInterface):
                                'validation) instead of the REAL I/O placeholders')
         self.theta0 = ri.declare(self, 'fake_initial_theta', [0.0, 0.0, 0.0],
                                  'fake_hardware: initial orientation [rad]')
+        self.fake_torque = ri.declare(self, 'fake_torque', [0.0, 0.0, 0.0],
+                                      'fake_hardware: a generalized external torque [N m] ...')
+        self.fake_torque_start = ri.declare(self, 'fake_torque_start', 0.0,
+                                            '... applied from this time of the simulated '
+                                            'machine on (periods x 1/rate_hz) [s]',
+                                            float_range_=(0.0, 1e9))
         self.io = None
         if not self.fake:
             self.get_logger().warn(
@@ -101,9 +114,10 @@ class DriverTemplate(HardwareInterface):
 
     def configure_hardware(self):
         if self.fake:
-            if len(self.theta0) != 3:
-                raise ValueError('fake_initial_theta must have 3 values')
-            self.io = FakeHardwareIO(self.params, self.theta0, self.dt)
+            if len(self.theta0) != 3 or len(self.fake_torque) != 3:
+                raise ValueError('fake_initial_theta and fake_torque need 3 values each')
+            self.io = FakeHardwareIO(self.params, self.theta0, self.dt, self.fake_torque,
+                                     self.fake_torque_start)
         else:
             self.io = TemplateIO(self.params)
 
@@ -131,6 +145,7 @@ class DriverTemplate(HardwareInterface):
         if self.fake and self.io is not None:
             v['theta'] = ','.join(f'{x:.6f}' for x in self.io.sim.theta)
             v['holding'] = self.io.sim.holding
+            v['fake_time'] = f'{self.io.sim.time:.6f}'
         elif self.io is not None:
             v['valves_centred'] = self.io.valves_centred
             v['last_forces'] = ','.join(f'{x:.3f}' for x in self.io.forces)

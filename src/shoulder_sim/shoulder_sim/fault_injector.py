@@ -3,8 +3,8 @@ plant, a driver) or any node before trusting it.
 
 Two modes (parameter `mode`):
 
-* relay: subscribe `input_topic` and republish each message on `topic` (a contract topic,
-  e.g. actuator_commands), faithfully until `start_time` and then with the fault `fault`
+* relay: subscribe `input_topic` and republish each message on `topic` (one of the two a
+  contract topic, which gives the type; e.g. actuator_commands), faithfully until `start_time` and then with the fault `fault`
   until `end_time` (0: for ever). Start the node being relayed with its topic remapped, e.g.
   the controller with `-r actuator_commands:=actuator_commands_raw`, and the injector with
   `input_topic:=actuator_commands_raw topic:=actuator_commands`.
@@ -16,7 +16,8 @@ Two modes (parameter `mode`):
 * impersonate: publish actuator_commands alongside the real controller from `start_time` to
   `end_time`, as a second controller would: at every actuator_states sample, a command
   answering it with `impersonate_forces`, its header.frame_id set to `impersonate_source`
-  (default: this node's own name, as an honest second controller would label itself).
+  (default: this node's own name, as an honest second controller would label itself; none
+  with `impersonate_label: false`).
 
 Times are wall seconds after the node started. Every fault is logged when it starts and ends,
 and /diagnostics (WARN while injecting) counts what was done. Message types are taken from the
@@ -67,7 +68,10 @@ class FaultInjector(Node):
                         'impersonate: the force command [N] per actuator')
         self.source = d(self, 'impersonate_source', '',
                         'impersonate: header.frame_id of its commands; empty: this node\'s '
-                        'fully qualified name; "-": unlabelled')
+                        'fully qualified name')
+        self.labelled = d(self, 'impersonate_label', True,
+                          'impersonate: label the commands (header.frame_id); false: leave '
+                          'frame_id empty, as an unlabelled controller does')
         if self.mode not in ('relay', 'impersonate'):
             raise ri.fatal(self, f'mode must be relay or impersonate, got {self.mode!r}')
         if self.fault not in FAULTS:
@@ -84,10 +88,16 @@ class FaultInjector(Node):
             if not self.input_topic:
                 raise ri.fatal(self, 'relay mode needs input_topic (where the relayed node '
                                      'publishes)')
-            try:
-                type_name = contract.topic(self.topic).type
-            except KeyError as exc:
-                raise ri.fatal(self, str(exc)) from exc
+            type_name = None
+            for name in (self.topic, self.input_topic):   # the contract type of either end
+                try:
+                    type_name = contract.topic(name).type
+                    break
+                except KeyError:
+                    continue
+            if type_name is None:
+                raise ri.fatal(self, f'neither {self.topic!r} nor {self.input_topic!r} is a '
+                                     'contract topic: its message type is unknown')
             if type_name not in TYPES:
                 raise ri.fatal(self, f'{self.topic}: type {type_name} cannot be relayed')
             mtype = TYPES[type_name]
@@ -98,10 +108,10 @@ class FaultInjector(Node):
         else:
             if len(self.forces) != 4 or not all(math.isfinite(x) for x in self.forces):
                 raise ri.fatal(self, 'impersonate_forces needs 4 finite values')
-            if self.source == '':
-                self.source = self.get_fully_qualified_name()
-            elif self.source == '-':
+            if not self.labelled:
                 self.source = ''
+            elif self.source == '':
+                self.source = self.get_fully_qualified_name()
             self.pub = self.create_publisher(JointState, contract.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
             self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_sample,
                                      ri.LOOP_QOS)

@@ -77,11 +77,11 @@ class HardwareInterface(LifecycleNode):
                              'robot description YAML; empty: the installed default')
         self.autostart = d(self, 'autostart', True,
                            'configure and activate at start (no lifecycle manager needed)')
-        self.timeout_periods = d(self, 'timeout_periods', 10,
+        self.timeout_periods = d(self, 'timeout_periods', 20,
                                  'command watchdog: safe state when the newest accepted command '
                                  'answers a sample more than this many periods old',
                                  int_range_=(1, 100000))
-        self.stale_periods = d(self, 'stale_periods', 10,
+        self.stale_periods = d(self, 'stale_periods', 20,
                                'a command answering a sample more than this many periods old '
                                'is stale: refused', int_range_=(1, 100000))
         self.command_timeout = d(self, 'command_timeout', 2.0,
@@ -137,7 +137,8 @@ class HardwareInterface(LifecycleNode):
         self.publish_wall: dict[int, float] = {}
         self.last_sample: HardwareSample | None = None
         self.last_refusal = ''
-        self.safe_at_wall = None
+        self.reported_fault = None
+        self.safe_at_samples = ''
         self.counts = {'steps': 0, 'commands': 0, 'late': 0, 'rejected': 0}
 
         self.pub_states = self.create_publisher(JointState, contract.ACTUATOR_STATES, ri.PUBLISH_QOS)
@@ -221,7 +222,6 @@ class HardwareInterface(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.guard.activate()
-        self.safe_at_wall = None
         self.get_logger().info('active: holding (valves centred) until a fresh command stream '
                                f'({self.release_count} commands) arrives')
         if not self.sampling and not self.defer_sampling:
@@ -329,7 +329,7 @@ class HardwareInterface(LifecycleNode):
             return
         out = self.guard.next_output()
         if out is None:
-            self._note_safe()
+            self.report_fault()       # the watchdog may just have latched it
             try:
                 self.safe_state()
             except Exception as exc:  # noqa: BLE001 - nothing safer to do: say so loudly
@@ -393,10 +393,18 @@ class HardwareInterface(LifecycleNode):
     def fault(self, cause: str, detail: str):
         if self.guard is None:
             return
-        if self.guard.enter_safe(cause, detail):
-            self._note_safe()
-            self.get_logger().error(f'SAFE STATE (valves centred): {cause}: {detail}')
-            self.publish_diagnostics()
+        self.guard.enter_safe(cause, detail)
+        self.report_fault()
+
+    def report_fault(self):
+        """Log and publish a fault the guard latched (once per fault)."""
+        f = self.guard.fault
+        if f is None or f is self.reported_fault:
+            return
+        self.reported_fault = f
+        self.safe_at_samples = self.samples
+        self.get_logger().error(f'SAFE STATE (valves centred): {f.cause}: {f.detail}')
+        self.publish_diagnostics()
         if self.lockstep and self.sampling:
             self.start_timer()        # nobody to wait for any more: go on at rate_hz, held
 
@@ -409,10 +417,6 @@ class HardwareInterface(LifecycleNode):
         self.stop_timer()
         self.get_logger().fatal(f'halted: {why}')
         self.publish_diagnostics()
-
-    def _note_safe(self):
-        if self.safe_at_wall is None and self.guard.state == cg.State.SAFE:
-            self.safe_at_wall = time.monotonic()
 
     # ------------------------------------------------------------------ commands
     def on_command(self, msg: JointState):
@@ -430,6 +434,8 @@ class HardwareInterface(LifecycleNode):
             err = ''
         except contract.MessageError as exc:
             f, err = None, str(exc)
+        if not msg.header.frame_id:
+            self.guard.set_publisher_count(self.sub_cmd.get_publisher_count())
         v = self.guard.on_command(stamp_ns, msg.header.frame_id, f, err)
         if not v.accepted:
             if v.reason == 'malformed':
@@ -438,7 +444,7 @@ class HardwareInterface(LifecycleNode):
             self.get_logger().warn(f'command refused ({self.last_refusal})',
                                    throttle_duration_sec=1.0)
             if v.entered_safe:
-                self.fault(self.guard.fault.cause, self.guard.fault.detail)
+                self.report_fault()
             return
         self.counts['commands'] += 1
         if (self.lockstep and self.sampling and not self.timer_running and not self.answered
@@ -466,7 +472,9 @@ class HardwareInterface(LifecycleNode):
         if self.guard is None:
             return
         infos = self.get_publishers_info_by_topic(self.sub_cmd.topic_name)
-        names = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos]
+        # an endpoint discovered before its node's name is known reads _NODE_NAME_UNKNOWN_
+        names = ['' if 'UNKNOWN' in i.node_name else f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                 for i in infos]
         self.guard.set_publishers(names)
 
     # ------------------------------------------------------------------ diagnostics
@@ -476,6 +484,7 @@ class HardwareInterface(LifecycleNode):
         values['lifecycle'] = label
         values['sampling'] = self.sampling
         if self.guard is None:
+            values['guard_state'] = 'unconfigured'
             level, message = cg.WARN, f'{label}: not configured, not sampling'
             if self.hardware_error:
                 level, message = cg.ERROR, self.hardware_error
@@ -497,6 +506,8 @@ class HardwareInterface(LifecycleNode):
                 'publishers': ','.join(g.publishers),
                 'foreign_sources': ','.join(sorted(g.foreign)),
                 'last_refusal': self.last_refusal,
+                'samples': self.samples,
+                'safe_at_samples': self.safe_at_samples if g.fault else '',
                 'last_accepted_ns': g.last_ns if g.last_ns is not None else '',
                 'newest_sample_ns': g.current_ns if g.current_ns is not None else '',
             })

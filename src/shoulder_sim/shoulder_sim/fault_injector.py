@@ -19,7 +19,8 @@ Two modes (parameter `mode`):
   (default: this node's own name, as an honest second controller would label itself; none
   with `impersonate_label: false`).
 
-Times are wall seconds after the node started. Every fault is logged when it starts and ends,
+Times are wall seconds after the node started. Started with no parameters it is idle (it
+relays and publishes nothing but its diagnostics). Every fault is logged when it starts and ends,
 and /diagnostics (WARN while injecting) counts what was done. Message types are taken from the
 contract (sensor_msgs/JointState for actuator_states/actuator_commands/platform_state/
 sim/true_state, geometry_msgs/WrenchStamped for external_torque).
@@ -84,10 +85,12 @@ class FaultInjector(Node):
         self.was_active = False
         self.frozen = None
         self.pending: list[tuple[float, object]] = []
-        if self.mode == 'relay':
-            if not self.input_topic:
-                raise ri.fatal(self, 'relay mode needs input_topic (where the relayed node '
-                                     'publishes)')
+        if self.mode == 'relay' and not self.input_topic:
+            # started without a configuration (ros2 run with no arguments): nothing to relay
+            self.mode = 'idle'
+            what = 'idle: no input_topic given, nothing relayed or published'
+            self.get_logger().warn('fault_injector: ' + what + ' (see --ros-args -p mode:=...)')
+        elif self.mode == 'relay':
             type_name = None
             for name in (self.topic, self.input_topic):   # the contract type of either end
                 try:
@@ -124,6 +127,8 @@ class FaultInjector(Node):
                                f'{self.end_time:g} s (0: never ends)')
 
     def active(self) -> bool:
+        if self.mode == 'idle':
+            return False
         t = time.monotonic() - self.t0
         on = t >= self.start_time and (self.end_time == 0.0 or t < self.end_time)
         if on != self.was_active:

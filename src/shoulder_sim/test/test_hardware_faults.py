@@ -197,6 +197,12 @@ class Hardware:
                          f'fake hardware time {t:g} s', timeout)
         return self.newest()
 
+    def periods(self, ns: int, since_ns: int) -> float:
+        """Periods of the hardware's sample clock from since_ns to ns (the plant: sim time,
+        = samples; the driver: its stamps are wall time, so a late timer cycle makes fewer
+        samples than periods)."""
+        return (ns - since_ns) / PERIOD_NS
+
     def index(self, ns: int) -> int:
         """The sample number of stamp ns (0: the first sample), once received."""
         self.states.wait_for_stamp(ns)
@@ -290,7 +296,7 @@ def test_case1_controller_lost_gives_the_safe_state(ros_graph, target, fault, f_
         d = hw.wait_safe('command_timeout')
     s_ns = safe_sample(d)
     assert hw_time(d) < t_torque, 'the fault came after the torque: the test proves nothing'
-    periods = hw.index(s_ns) - hw.index(last_accepted(d))
+    periods = hw.periods(s_ns, last_accepted(d))
     assert periods <= TIMEOUT + 1, d
     report('1', target, periods, f'controller {fault}; from its last accepted command')
     # held, also under the torque that arrives later
@@ -323,7 +329,7 @@ def test_case2_stale_and_future_commands_are_refused(ros_graph, target, fault, f
     hw.wait_running()
     d = hw.wait_safe('command_timeout', timeout=FAULT_AT + rg.STARTUP_TIMEOUT)
     assert rg.count(d, f'guard_refused_{fault}') >= 1, d
-    periods = hw.index(safe_sample(d)) - hw.index(last_accepted(d))
+    periods = hw.periods(safe_sample(d), last_accepted(d))
     assert periods <= TIMEOUT + 1
     report('2', target, periods, f'{fault} commands only; from the last accepted command')
     hw.check_held(safe_sample(d), hw.wait_time(hw_time(d) + 0.5))
@@ -406,7 +412,7 @@ def test_case4_malformed_command_gives_the_safe_state_not_zero_force(ros_graph, 
     hw.wait_running()
     d = hw.wait_safe('malformed_command', timeout=FAULT_AT + rg.STARTUP_TIMEOUT)
     # entered on the first malformed command: the last accepted one answered the sample before
-    periods = hw.index(safe_sample(d)) - hw.index(last_accepted(d))
+    periods = hw.periods(safe_sample(d), last_accepted(d))
     assert periods <= TIMEOUT
     report('4', target, periods, f'{kind}; from the last accepted command (the transport '
            'latency of the malformed one)')

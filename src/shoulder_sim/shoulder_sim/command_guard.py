@@ -10,8 +10,9 @@ States (`State`):
 * INACTIVE: not accepting commands (lifecycle inactive or unconfigured): safe state.
 * ARMED: active, in the safe state, waiting for a fresh stream of `release_count`
   consecutive valid commands from the owner.
-* RAMPING: leaving the safe state: the output goes linearly from the forces held at release
-  to the commanded forces over `ramp_time`.
+* RAMPING: leaving the safe state: the output slews from the forces held at release to the
+  commanded ones at `release_rate` N/s per actuator (so the ramp lasts max|F_cmd - F_held| /
+  release_rate: a large difference is ramped, a small one is reached in a sample or two).
 * RUNNING: the owner's commands are applied (clipped at the force limits, rate limited).
 * SAFE: a fault latched the safe state; only deactivate + activate leaves it (then ARMED).
 
@@ -68,9 +69,9 @@ class GuardConfig:
     force_limits: tuple[float, float]   # [N]
     timeout_periods: int = 20           # watchdog [periods]
     stale_periods: int = 20             # a command older than this [periods] is stale
-    force_rate_limit: float = 2.0e5     # |dF/dt| bound [N/s]
+    force_rate_limit: float = 1.0e6     # |dF/dt| bound [N/s]
     release_count: int = 3              # consecutive valid commands that leave ARMED
-    ramp_time: float = 0.05             # release ramp [s]
+    release_rate: float = 2.0e4         # release ramp's slew rate [N/s]
     owner: str = ''                     # '' : the first source seen
 
     def __post_init__(self):
@@ -84,13 +85,8 @@ class GuardConfig:
                 raise ValueError(f'{name} must be >= 1, got {getattr(self, name)}')
         if not self.force_rate_limit > 0.0:
             raise ValueError(f'force_rate_limit must be positive, got {self.force_rate_limit}')
-        if not self.ramp_time >= 0.0:
-            raise ValueError(f'ramp_time must be >= 0, got {self.ramp_time}')
-
-    @property
-    def ramp_steps(self) -> int:
-        """Samples of the release ramp (at least 1: the first output is already blended)."""
-        return max(1, int(round(self.ramp_time * 1e9 / self.period_ns)))
+        if not self.release_rate > 0.0:
+            raise ValueError(f'release_rate must be positive, got {self.release_rate}')
 
 
 @dataclass
@@ -289,13 +285,15 @@ class CommandGuard:
         lo, hi = self.cfg.force_limits
         target = np.clip(self.command, lo, hi)
         saturated = bool(np.any(target != self.command))
+        dt = self.cfg.period_ns * 1e-9
         if self.state == State.RAMPING:
             self.ramp_k += 1
-            a = min(1.0, self.ramp_k / self.cfg.ramp_steps)
-            target = self.held + a * (target - self.held)
-            if a >= 1.0:
+            r = self.cfg.release_rate * dt
+            ramped = self.prev_out + np.clip(target - self.prev_out, -r, r)
+            if np.array_equal(ramped, target):
                 self.state = State.RUNNING
-        step = self.cfg.force_rate_limit * self.cfg.period_ns * 1e-9
+            target = ramped
+        step = self.cfg.force_rate_limit * dt
         delta = np.clip(target - self.prev_out, -step, step)
         limited = bool(np.any(delta != target - self.prev_out))
         out = self.prev_out + delta

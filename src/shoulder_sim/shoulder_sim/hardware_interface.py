@@ -94,12 +94,13 @@ class HardwareInterface(LifecycleNode):
         self.release_count = d(self, 'release_count', 3,
                                'consecutive valid commands that leave the armed safe state',
                                int_range_=(1, 100000))
-        self.ramp_time = d(self, 'release_ramp_time', 0.05,
-                           'ramp from the held forces to the commanded ones on release [s]',
-                           float_range_=(0.0, 10.0))
-        self.force_rate_limit = d(self, 'force_rate_limit', 2.0e5,
-                                  'bound on |dF/dt| of each force set-point [N/s]',
-                                  float_range_=(1.0, 1.0e9))
+        self.release_rate = d(self, 'release_rate', 2.0e4,
+                              'on release, the set-points slew from the held forces to the '
+                              'commanded ones at this rate [N/s]', float_range_=(1.0, 1.0e9))
+        self.force_rate_limit = d(self, 'force_rate_limit', 1.0e6,
+                                  'bound on |dF/dt| of each force set-point [N/s] (default: '
+                                  'full scale in about one force-loop time constant)',
+                                  float_range_=(1.0, 1.0e10))
         self.diag_rate = d(self, 'diagnostics_rate_hz', 2.0,
                            'heartbeat: /diagnostics rate in every state [Hz]',
                            float_range_=(0.1, 100.0))
@@ -166,8 +167,11 @@ class HardwareInterface(LifecycleNode):
     def cleanup_hardware(self) -> None:
         """Release the hardware."""
 
+    def publish_first(self, sample: HardwareSample) -> None:
+        """Publish what must precede a sample's contract topics (the plant's /clock)."""
+
     def publish_extra(self, sample: HardwareSample) -> None:
-        """Publish a subclass's extra topics of one sample."""
+        """Publish a subclass's extra topics of one sample (after the contract topics)."""
 
     def hardware_values(self) -> dict:
         """A subclass's extra diagnostics values."""
@@ -206,7 +210,7 @@ class HardwareInterface(LifecycleNode):
                 period_ns=self.period_ns, force_limits=tuple(self.params.force_limits),
                 timeout_periods=self.timeout_periods, stale_periods=self.stale_periods,
                 force_rate_limit=self.force_rate_limit, release_count=self.release_count,
-                ramp_time=self.ramp_time, owner=self.command_source))
+                release_rate=self.release_rate, owner=self.command_source))
             self.configure_hardware()
         except Exception as exc:  # noqa: BLE001 - configure fails with the reason
             self.hardware_error = f'configure failed: {type(exc).__name__}: {exc}'
@@ -215,8 +219,8 @@ class HardwareInterface(LifecycleNode):
         self.hardware_error = ''
         self.get_logger().info(
             f'configured: {self.rate:g} Hz, watchdog {self.timeout_periods} periods, stale after '
-            f'{self.stale_periods} periods, release after {self.release_count} commands with a '
-            f'{self.ramp_time:g} s ramp, rate limit {self.force_rate_limit:g} N/s, command '
+            f'{self.stale_periods} periods, release after {self.release_count} commands ramped at '
+            f'{self.release_rate:g} N/s, rate limit {self.force_rate_limit:g} N/s, command '
             f'source {self.command_source or "(first seen)"}')
         return TransitionCallbackReturn.SUCCESS
 
@@ -370,6 +374,7 @@ class HardwareInterface(LifecycleNode):
         self.last_sample = s
         self.guard.on_sample(s.stamp_ns, s.forces)
         stamp = contract.ns_to_stamp(s.stamp_ns, type(JointState().header.stamp))
+        self.publish_first(s)
         w = WrenchStamped()
         w.header.stamp = stamp
         w.header.frame_id = contract.BASE_FRAME

@@ -149,11 +149,13 @@ class PlantNode(HardwareInterface):
     def sampling_finished(self) -> bool:
         return self.finished
 
+    def publish_first(self, sample: HardwareSample):
+        clk = Clock()
+        clk.clock = contract.ns_to_stamp(sample.stamp_ns, type(Clock().clock))
+        self.pub_clock.publish(clk)        # sim time first: the sample's topics follow
+
     def publish_extra(self, sample: HardwareSample):
         stamp = contract.ns_to_stamp(sample.stamp_ns, type(Clock().clock))
-        clk = Clock()
-        clk.clock = stamp
-        self.pub_clock.publish(clk)
         tr = JointState()
         tr.header.stamp = stamp
         tr.header.frame_id = contract.BASE_FRAME

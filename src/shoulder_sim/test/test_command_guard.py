@@ -16,7 +16,7 @@ HELD = np.array([10.0, 20.0, 30.0, 40.0])
 
 def guard(**kw) -> CommandGuard:
     cfg = dict(period_ns=P, force_limits=LIMITS, timeout_periods=5, stale_periods=3,
-               force_rate_limit=1e9, release_count=2, ramp_time=0.0)
+               force_rate_limit=1e9, release_count=2, release_rate=1e12)
     cfg.update(kw)
     g = CommandGuard(GuardConfig(**cfg))
     g.set_publishers([OWNER])
@@ -45,12 +45,26 @@ def test_armed_holds_until_a_fresh_stream_then_runs():
 
 
 def test_release_ramps_from_the_held_forces():
-    g = guard(ramp_time=10 * P * 1e-9)        # 10 samples
-    outs = run(g, 0, 14)[1:]                  # released on the second command
-    for i, out in enumerate(outs[:10]):
-        a = (i + 1) / 10
-        np.testing.assert_allclose(out, HELD + a * (F - HELD), rtol=1e-12)
-    np.testing.assert_array_equal(outs[-1], F)
+    g = guard(release_rate=5.0e3)             # 10 N per 2 ms sample
+    outs = np.array(run(g, 0, 14)[1:])       # released on the second command
+    prev = HELD
+    for out in outs:
+        step = out - prev
+        assert np.abs(step).max() <= 10.0 + 1e-9          # never a jump
+        # each actuator moves towards its command, at the slew rate until it is there
+        np.testing.assert_allclose(out, prev + np.clip(F - prev, -10.0, 10.0), rtol=0,
+                                   atol=1e-9)
+        prev = out
+    # F - HELD is at most 90 N: 9 samples, then running
+    np.testing.assert_allclose(outs[8], F)
+    assert g.state == State.RUNNING
+
+
+def test_a_small_release_difference_is_reached_at_once():
+    g = guard(release_rate=5.0e3)
+    outs = run(g, 0, 3, forces=HELD + 3.0)
+    np.testing.assert_allclose(outs[1], HELD + 3.0)
+    assert g.state == State.RUNNING
 
 
 def test_rate_limit_bounds_every_step():

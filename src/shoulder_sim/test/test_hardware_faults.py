@@ -361,7 +361,7 @@ def test_reactivation_leaves_the_safe_state_through_a_fresh_stream(ros_graph, f_
     # no jump: the force set-points never step by more than the rate limit allows
     stamps = [s for s in sorted(hw.states.by_stamp) if s >= held_from]
     steps = np.abs(np.diff([hw.forces(s) for s in stamps], axis=0)).max()
-    assert steps < 2.0e5 / RATE
+    assert steps < 2.0e4 / RATE + 1e-6         # the release slew rate (release_rate)
     assert hw.proc.alive()
 
 

@@ -41,7 +41,7 @@ LOCKSTEP = {'mode': 'lockstep', 'autostart': True, 'actuator_dynamics': False,
             'sensor_noise': False, 'initial_theta': THETA0,
             # generous: on a loaded machine no sample may time out in the dynamics tests
             'command_timeout': 10.0,
-            'release_count': 1, 'release_ramp_time': 0.0, 'force_rate_limit': 1.0e9}
+            'release_count': 1, 'release_rate': 1.0e12, 'force_rate_limit': 1.0e12}
 
 
 @pytest.fixture(scope='module')

@@ -41,7 +41,7 @@ LOCKSTEP = {'mode': 'lockstep', 'autostart': True, 'actuator_dynamics': False,
             'sensor_noise': False, 'initial_theta': THETA0,
             # generous: on a loaded machine no sample may time out in the dynamics tests
             'command_timeout': 10.0,
-            'release_count': 1, 'release_rate': 1.0e12, 'force_rate_limit': 1.0e12}
+            'release_count': 1, 'release_rate': 1.0e9, 'force_rate_limit': 1.0e10}
 
 
 @pytest.fixture(scope='module')
@@ -246,6 +246,53 @@ def test_lockstep_timeout_enters_the_safe_state_and_keeps_stepping_held(ros_grap
     d = h.diag.wait_for(STATUS, lambda d: rg.count(d, 'guard_refused_safe_state') >= 1,
                         what='a command refused in the safe state')
     assert d['guard_state'] == 'safe'
+    assert h.proc.alive()
+
+
+def change_state(graph: rg.RosGraph, label: str):
+    from lifecycle_msgs.srv import ChangeState
+    cli = graph.node.create_client(ChangeState, '/shoulder/plant/change_state')
+    graph.spin_until(cli.service_is_ready, rg.STARTUP_TIMEOUT, 'change_state service')
+    req = ChangeState.Request()
+    req.transition.label = label
+    fut = cli.call_async(req)
+    graph.spin_until(fut.done, rg.MESSAGE_TIMEOUT, f'lifecycle {label}')
+    assert fut.result().success, f'lifecycle transition {label} failed'
+
+
+def test_lockstep_resumes_after_reactivation(ros_graph, params):
+    """Safe after a lockstep timeout (stepping on, held, on wall time); deactivate + activate:
+    lockstep again, armed until the controller's commands release it."""
+    h = PlantHarness(ros_graph, dict(LOCKSTEP, command_timeout=0.3))
+    h.connect()
+    f = hold_force(params, THETA0)
+    h.lockstep(5, lambda k: (f, contract.ACTUATOR_NAMES))
+    h.diag.wait_for(STATUS, lambda d: d['guard_state'] == 'safe', what='the safe state')
+    change_state(ros_graph, 'deactivate')
+    h.diag.wait_for(STATUS, lambda d: d['lifecycle'] == 'inactive', what='inactive')
+    k_before = max(h.true.by_stamp) // DT_NS
+    change_state(ros_graph, 'activate')
+    # lockstep again: activation publishes one fresh sample, which waits for its answer (within
+    # command_timeout), and each answer steps once
+    h.true.wait_for_stamp((k_before + 1) * DT_NS)
+    k0 = max(h.true.by_stamp) // DT_NS
+    for k in range(k0, k0 + 20):
+        h.sample(k)
+        h.command(k * DT_NS, f)
+    h.sample(k0 + 20)
+    check_stamps(h, k0 + 20)
+    # go on answering (lockstep) until the diagnostics say running
+    k = k0 + 20
+
+    def answered_running():
+        nonlocal k
+        if k * DT_NS in h.true.by_stamp:
+            h.command(k * DT_NS, f)
+            k += 1
+        return h.diag.latest[STATUS]['guard_state'] == 'running'
+    ros_graph.spin_until(answered_running, rg.DIAGNOSTICS_TIMEOUT, 'running')
+    d = h.diag.latest[STATUS]
+    assert d['lifecycle'] == 'active'
     assert h.proc.alive()
 
 

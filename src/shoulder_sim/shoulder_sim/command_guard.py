@@ -111,6 +111,7 @@ class Window:
     saturated: int = 0
     rate_limited: int = 0
     refused: dict = field(default_factory=dict)
+    foreign: set = field(default_factory=set)       # sources refused in this window
 
 
 class CommandGuard:
@@ -207,6 +208,7 @@ class CommandGuard:
                 self.owner = source
             if source != self.owner:
                 self.foreign.add(source)
+                self.window.foreign.add(source)
                 return self._refuse('foreign', f'command from {source!r}, owner is {self.owner!r}')
             if self.publishers.count(self.owner) > 1:
                 entered = self.enter_safe(SECOND_SOURCE, (
@@ -227,6 +229,7 @@ class CommandGuard:
                     self.owner = name
                 elif name != self.owner:
                     self.foreign.add(name)
+                    self.window.foreign.add(name)
                     return self._refuse('foreign', f'command from {name!r}, owner is {self.owner!r}')
         if self.state == State.SAFE:
             return self._refuse('safe_state', 'in the safe state until re-activation')
@@ -339,8 +342,8 @@ def health(guard: CommandGuard, window: Window, *, lifecycle: str = 'active',
     refused = {k: v for k, v in window.refused.items() if v}
     if refused:
         warn.append('refused ' + ', '.join(f'{v} {k}' for k, v in sorted(refused.items())))
-    if guard.foreign:
-        warn.append(f'commands refused from {sorted(guard.foreign)} (owner {guard.owner})')
+    if window.foreign:
+        warn.append(f'commands refused from {sorted(window.foreign)} (owner {guard.owner})')
     others = guard.other_publishers
     if others:
         warn.append(f'other publishers on actuator_commands: {others}')

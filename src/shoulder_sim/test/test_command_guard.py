@@ -177,6 +177,10 @@ def test_a_labelled_foreign_source_is_refused_and_the_owner_keeps_control():
     assert g.foreign == {'/intruder'} and g.state == State.RUNNING
     level, msg = cg.health(g, g.take_window())
     assert level == cg.WARN and '/intruder' in msg
+    # once it has gone (no publisher, nothing refused in a window): OK again
+    g.set_publishers([OWNER])
+    run(g, 10, 2)
+    assert cg.health(g, g.take_window()) == (cg.OK, 'running')
 
 
 def test_an_unlabelled_command_with_two_publishers_is_unattributable():

@@ -41,11 +41,12 @@ RATE = 500.0
 PERIOD_NS = 2_000_000
 THETA0 = [0.2, 0.1, 0.0]        # static hold forces of 0.05-6.7 N (a 4 kg body)
 TORQUE = [8.0, -8.0, 2.0]       # generalized [N m], after the fault
-# The watchdog of these runs: 50 periods (100 ms) instead of the default 20. On this 2-core
-# machine, shared with other test runs, a Python controller's answers stall for tens of ms at
-# times; the cases test what happens after a fault, not this machine's scheduling. The time
-# to the safe state is measured against this configured value.
-TIMEOUT = 50
+# The watchdog of these runs: 100 periods (200 ms) instead of the default 20. On this 2-core
+# machine, shared with other test runs, a Python controller's answers (through a relay, too)
+# stall for up to 100 ms at times; the cases test what happens after a fault, not this
+# machine's scheduling. The time to the safe state is measured against this configured value;
+# test_case1_default_watchdog runs one case with the default.
+TIMEOUT = 100
 FAULT_AT = 8.0                  # wall s after the relay starts: the hardware runs by then
 
 TARGETS = {
@@ -273,9 +274,21 @@ def last_accepted(d: dict) -> int:
 def test_case1_controller_lost_gives_the_safe_state(ros_graph, target, fault, f_hold):
     """The controller SIGKILLed, SIGSTOPped, or its input dropped (a relay that stops
     forwarding actuator_states to it)."""
+    case1(ros_graph, target, fault, f_hold, TIMEOUT)
+
+
+def test_case1_default_watchdog(ros_graph, f_hold):
+    """The same with the default watchdog (20 periods, 40 ms at 500 Hz)."""
+    case1(ros_graph, 'plant', 'killed', f_hold, None)
+
+
+def case1(ros_graph, target, fault, f_hold, timeout):
     t_fault = 2.0
     t_torque = 4.0 if fault != 'starved' else 12.0
-    hw = Hardware(ros_graph, target, torque_params(target, t_torque))
+    extra = torque_params(target, t_torque)
+    if timeout is None:
+        extra['timeout_periods'] = timeout = 20
+    hw = Hardware(ros_graph, target, extra)
     states_from = ''
     if fault == 'starved':
         start_relay(ros_graph, 'drop', contract.ACTUATOR_STATES, 'starved_states')
@@ -297,8 +310,11 @@ def test_case1_controller_lost_gives_the_safe_state(ros_graph, target, fault, f_
     s_ns = safe_sample(d)
     assert hw_time(d) < t_torque, 'the fault came after the torque: the test proves nothing'
     periods = hw.periods(s_ns, last_accepted(d))
-    assert periods <= TIMEOUT + 1, d
-    report('1', target, periods, f'controller {fault}; from its last accepted command')
+    # checked at every cycle: at most TIMEOUT + 1 cycles (the driver's stamps are wall time,
+    # so its own late cycles add periods, not cycles)
+    assert hw.index(s_ns) - hw.index(last_accepted(d)) <= timeout + 1, d
+    report('1', target, periods, f'controller {fault}, watchdog {timeout} periods; from its '
+           'last accepted command')
     # held, also under the torque that arrives later
     end = hw.wait_time(t_torque + 1.0)
     dev = hw.check_held(s_ns, end)
@@ -330,7 +346,7 @@ def test_case2_stale_and_future_commands_are_refused(ros_graph, target, fault, f
     d = hw.wait_safe('command_timeout', timeout=FAULT_AT + rg.STARTUP_TIMEOUT)
     assert rg.count(d, f'guard_refused_{fault}') >= 1, d
     periods = hw.periods(safe_sample(d), last_accepted(d))
-    assert periods <= TIMEOUT + 1
+    assert hw.index(safe_sample(d)) - hw.index(last_accepted(d)) <= TIMEOUT + 1
     report('2', target, periods, f'{fault} commands only; from the last accepted command')
     hw.check_held(safe_sample(d), hw.wait_time(hw_time(d) + 0.5))
     # counted on: every further one is refused (in the safe state, or as stale/future)
@@ -385,8 +401,9 @@ def test_case3_second_command_source(ros_graph, target, labelled, f_hold):
         d = hw.wait_status(lambda d: intruder in d.get('foreign_sources', '')
                            and rg.count(d, 'guard_refused_foreign') >= 20,
                            'the intruder refused and named', timeout=rg.STARTUP_TIMEOUT)
-        assert d['_level'] == 1 and intruder in d['_message'], d
-        assert d['owner'] == '/shoulder/controller' and d['guard_state'] == 'running', d
+        assert d['guard_state'] == 'running', (d['_message'], d['safe_detail'])
+        assert d['_level'] == 1 and intruder in d['_message'], d['_message']
+        assert d['owner'] == '/shoulder/controller', d
         # the owner keeps control: the platform stays where the owner holds it
         d = hw.wait_status(lambda d: rg.count(d, 'guard_refused_foreign') >= 500,
                            '1 s more of refused intruder commands')

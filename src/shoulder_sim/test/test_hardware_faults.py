@@ -41,12 +41,12 @@ RATE = 500.0
 PERIOD_NS = 2_000_000
 THETA0 = [0.2, 0.1, 0.0]        # static hold forces of 0.05-6.7 N (a 4 kg body)
 TORQUE = [8.0, -8.0, 2.0]       # generalized [N m], after the fault
-# The watchdog of these runs: 100 periods (200 ms) instead of the default 20. On this 2-core
-# machine, shared with other test runs, a Python controller's answers (through a relay, too)
-# stall for up to 100 ms at times; the cases test what happens after a fault, not this
+# The watchdog of these runs: 250 periods (0.5 s) instead of the default 20. On this 2-core
+# machine, shared with other test suites (load average 4-5), a Python node is at times not
+# scheduled for a few hundred ms; the cases test what happens after a fault, not this
 # machine's scheduling. The time to the safe state is measured against this configured value;
 # test_case1_default_watchdog runs one case with the default.
-TIMEOUT = 100
+TIMEOUT = 250
 FAULT_AT = 8.0                  # wall s after the relay starts: the hardware runs by then
 
 TARGETS = {
@@ -389,18 +389,26 @@ def test_case3_second_command_source(ros_graph, target, labelled, f_hold):
     its name, as a second controller node sends): refused and named, the owner keeps control.
     Unlabelled while two publishers are matched: not attributable, the safe state."""
     hw = Hardware(ros_graph, target, torque_params(target, 1000.0))
+    intruder_params = {'mode': 'impersonate',
+                       'impersonate_forces': [1500.0, -1500.0, 1500.0, -1500.0],
+                       'impersonate_label': labelled}
+    if labelled:
+        # started first (a Python process start loads this 2-core machine for a second or
+        # two), commanding from FAULT_AT on, when the owner has long been in control
+        ros_graph.start('shoulder_sim', 'fault_injector', dict(intruder_params,
+                                                               start_time=FAULT_AT),
+                        name='intruder')
     start_controller(ros_graph, f_hold, labelled=labelled)
     hw.wait_running()
     from_ns = hw.newest()
-    ros_graph.start('shoulder_sim', 'fault_injector',
-                    {'mode': 'impersonate',
-                     'impersonate_forces': [1500.0, -1500.0, 1500.0, -1500.0],
-                     'impersonate_label': labelled}, name='intruder')
+    if not labelled:
+        ros_graph.start('shoulder_sim', 'fault_injector', intruder_params, name='intruder')
     intruder = '/shoulder/fault_injector'
     if labelled:
         d = hw.wait_status(lambda d: intruder in d.get('foreign_sources', '')
                            and rg.count(d, 'guard_refused_foreign') >= 20,
-                           'the intruder refused and named', timeout=rg.STARTUP_TIMEOUT)
+                           'the intruder refused and named',
+                           timeout=FAULT_AT + rg.STARTUP_TIMEOUT)
         assert d['guard_state'] == 'running', (d['_message'], d['safe_detail'])
         assert d['_level'] == 1 and intruder in d['_message'], d['_message']
         assert d['owner'] == '/shoulder/controller', d

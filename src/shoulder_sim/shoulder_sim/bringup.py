@@ -164,10 +164,13 @@ class Child:
     def start(self, env):
         self.log = open(self.log_path, 'w', buffering=1)
         # PR_SET_PDEATHSIG: if bringup dies, even by SIGKILL, the kernel sends the child SIGTERM
-        # (a clean stop: the recorder closes its file)
+        # (a clean stop: the recorder closes its file). SIGINT is ignored until the node's own
+        # handler is installed: a stop during start-up prints no KeyboardInterrupt traceback
+        # (stop_all's SIGTERM follows).
         self.proc = subprocess.Popen(self.argv, stdout=self.log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True,
-                                     preexec_fn=parent_death_signal(signal.SIGTERM))
+                                     preexec_fn=parent_death_signal(signal.SIGTERM,
+                                                                    ignore_sigint=True))
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -585,7 +588,10 @@ def run(argv=None) -> int:
         print(f'bringup: ERROR: {exc}', file=sys.stderr, flush=True)
         code = 1
     except KeyboardInterrupt:
-        code = 130
+        if stop_requested:
+            print(f'bringup: {signal.Signals(stop_requested[0]).name} received during start-up, '
+                  'stopping', flush=True)
+        code = 0 if args.no_plant else (128 + stop_requested[0] if stop_requested else 130)
     finally:
         if monitor is not None:
             monitor.close()

@@ -101,9 +101,10 @@ class HardwareInterface(LifecycleNode):
                                   'bound on |dF/dt| of each force set-point [N/s] (default: '
                                   'full scale in about one force-loop time constant)',
                                   float_range_=(1.0, 1.0e10))
-        self.diag_rate = d(self, 'diagnostics_rate_hz', 2.0,
-                           'heartbeat: /diagnostics rate in every state [Hz]',
-                           float_range_=(0.1, 100.0))
+        self.diag_rate = d(self, 'diagnostics_rate_hz', 1.0 / contract.HEARTBEAT_PERIOD,
+                           'heartbeat: /diagnostics rate in every state [Hz], steady clock '
+                           '(bringup calls a node silent for 1.5 s hung)',
+                           float_range_=(1.0, 100.0))
         self.inject = d(self, 'inject_hardware_fault', '',
                         'validation only: make read() raise (read_raises), return NaN '
                         '(read_nan) or write() raise (write_raises) after '
@@ -147,7 +148,7 @@ class HardwareInterface(LifecycleNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         self.sub_cmd = self.create_subscription(JointState, contract.ACTUATOR_COMMANDS,
                                                 self.on_command, ri.LOOP_QOS)
-        self.create_timer(1.0 / self.diag_rate, self.publish_diagnostics)
+        ri.heartbeat_timer(self, self.publish_diagnostics, 1.0 / self.diag_rate)
         self.create_timer(GRAPH_POLL_PERIOD, self.poll_graph)
         self.create_timer(0.02, self.lockstep_watchdog)
 

@@ -22,8 +22,13 @@ class SupervisionError(RuntimeError):
     pass
 
 
-def parent_death_signal(sig: int = signal.SIGTERM):
+def parent_death_signal(sig: int = signal.SIGTERM, *, ignore_sigint: bool = False):
     """A preexec_fn for subprocess.Popen: the child gets `sig` when its parent dies.
+
+    ignore_sigint: the child starts with SIGINT ignored. A Python child then installs no
+    KeyboardInterrupt handler, so a SIGINT during its imports is ignored instead of printing a
+    traceback; the node's own handler (ros_interface.run_node) replaces SIG_IGN once it runs.
+    (SIGTERM keeps its default: a child stopped during its imports ends silently.)
 
     Raises SupervisionError (in the parent, from Popen) where prctl is unavailable: a node that
     could outlive bringup is not started silently.
@@ -35,6 +40,8 @@ def parent_death_signal(sig: int = signal.SIGTERM):
     libc = ctypes.CDLL(libc_name, use_errno=True)
 
     def preexec():
+        if ignore_sigint:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         if libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
             raise OSError(ctypes.get_errno(), 'prctl(PR_SET_PDEATHSIG) failed')
         if os.getppid() != parent:      # the parent died before prctl took effect

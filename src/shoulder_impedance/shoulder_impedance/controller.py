@@ -28,16 +28,19 @@ input that is not required is not used.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import numpy as np
 
 from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensation
-from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
+from shoulder_impedance.feasibility import ReferenceFeasibility
+from shoulder_impedance.gains import (GainError, GainLimits, TargetImpedance, damping_for_stiffness,
+                                      design_gains, hz_to_rad_s, validate_target)
 from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
 from shoulder_impedance.sync import ExactTimeSync
-from shoulder_impedance.trajectory import CubicTrajectory, TrajectoryError
+from shoulder_impedance.trajectory import CubicTrajectory, ReferenceSample, TrajectoryError
 from shoulder_kinematics import contract
 from shoulder_kinematics.dynamics import ShoulderDynamics
 from shoulder_kinematics.rotation import generalized_from_base_torque
@@ -53,33 +56,101 @@ def stamp_seconds(stamp_ns: int) -> float:
     return stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
 
 
+def _values(name: str, v, lengths=(1, 3)) -> np.ndarray:
+    try:
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+    except (TypeError, ValueError):
+        raise GainError(f'{name}: expected numbers, got {v!r}') from None
+    if a.ndim != 1 or a.size not in lengths:
+        raise GainError(f'{name}: expected {" or ".join(map(str, lengths))} values, got {v!r}')
+    return a
+
+
+def given_matrix(v) -> bool:
+    """A matrix parameter is "not given" when it has fewer than 3 values (the default [0.0])."""
+    return len(v) >= 3
+
+
 def target_from_parameters(natural_frequency_hz, damping_ratio, desired_inertia,
                            inertia_matrix=(), damping_matrix=(), stiffness_matrix=()
                            ) -> TargetImpedance:
-    """M_D, B_D, K_D: given as three 9-value row-major matrices, or designed (eqs. 22-23).
+    """M_D, B_D, K_D from the node's parameters. Raises GainError. Three settings:
 
-    A matrix argument of fewer than 9 values (the node's default [0.0]) means "not given";
-    give all three or none. Raises GainError.
+    * no matrix given (each [0.0] or empty): designed from omega_n [Hz], zeta and the diagonal
+      M_D (eqs. 22-23); each is one value (all three axes) or three (theta_x, y, z);
+    * only stiffness_matrix given (9 row-major values, or 3: its diagonal): the stiffness-only
+      setting, M_D = diag(desired_inertia), B_D = 2 zeta M_D^1/2 (M_D^-1/2 K_D M_D^-1/2)^1/2
+      M_D^1/2 (gains.damping_for_stiffness: every mode gets the damping ratio zeta; for
+      diagonal matrices b = 2 zeta sqrt(m k), eq. 23); natural_frequency_hz is not used;
+    * all three matrices given, 9 row-major values each: used as given.
     """
-    given = [len(m) == 9 for m in (inertia_matrix, damping_matrix, stiffness_matrix)]
-    if any(given):
-        if not all(given):
+    given = [given_matrix(m) for m in (inertia_matrix, damping_matrix, stiffness_matrix)]
+    if given[0] or given[1]:
+        if not all(given) or not all(len(m) == 9 for m in (inertia_matrix, damping_matrix,
+                                                             stiffness_matrix)):
             raise GainError('inertia_matrix, damping_matrix and stiffness_matrix must all '
-                            'have 9 values')
+                            'have 9 values (or give stiffness_matrix alone)')
         return TargetImpedance(np.reshape(np.asarray(inertia_matrix, float), (3, 3)),
                                np.reshape(np.asarray(damping_matrix, float), (3, 3)),
                                np.reshape(np.asarray(stiffness_matrix, float), (3, 3)))
-    return design_gains(hz_to_rad_s(natural_frequency_hz), damping_ratio, desired_inertia)
+    zeta = _values('damping_ratio', damping_ratio)
+    m_d = _values('desired_inertia', desired_inertia)
+    if given[2]:
+        k = _values('stiffness_matrix', stiffness_matrix, (3, 9))
+        k = np.diag(k) if k.size == 3 else k.reshape(3, 3)
+        if m_d.size == 1:
+            m_d = np.full(3, m_d[0])
+        if not np.all(np.isfinite(m_d)) or np.any(m_d <= 0.0):
+            raise GainError(f'desired_inertia: must be positive and finite, got {desired_inertia!r}')
+        m = np.diag(m_d)
+        return TargetImpedance(m, damping_for_stiffness(m, k, zeta if zeta.size == 3 else zeta[0]),
+                               k)
+    wn = _values('natural_frequency_hz', natural_frequency_hz)
+    return design_gains(2.0 * math.pi * wn if wn.size == 3 else hz_to_rad_s(wn[0]),
+                        zeta if zeta.size == 3 else zeta[0],
+                        m_d if m_d.size == 3 else m_d[0])
+
+
+def reference_id(stamp_ns: int, frame_id: str = '') -> str:
+    return frame_id or f'stamp {stamp_seconds(stamp_ns):.9f}'
+
+
+@dataclass(frozen=True)
+class ReferenceVerdict:
+    """The controller's answer to one reference (published on reference_status)."""
+    seq: int                 # 1, 2, ...: the references received, in order
+    accepted: bool
+    pending: bool            # received before the first sample: decided at the first sample
+    reason: str              # why refused, or what was installed
+    stamp_ns: int            # the reference's header stamp (0: "start at the next sample")
+    ref_id: str              # the reference's header.frame_id ('' if none)
+    start: float | None = None       # [s] when it starts (accepted)
+    end: float | None = None         # [s] its last waypoint (accepted)
+    peak_force: float | None = None  # the largest actuator force it needs [N] (feasibility)
+    allowed_force: float | None = None
+
+    @property
+    def verdict(self) -> str:
+        return 'pending' if self.pending else ('accepted' if self.accepted else 'refused')
+
+
+# a waypoint at time_from_start 0 restates the start: it must be the current desired state
+START_POSITION_TOLERANCE = 1e-3      # [rad] (the LVDT noise gives ~5e-5 rad)
+START_VELOCITY_TOLERANCE = 1e-2      # [rad/s]
 
 
 def trajectory_from_points(joint_names: Sequence[str], points, start: float, current,
-                           angle_limits=None) -> CubicTrajectory:
+                           angle_limits=None, current_velocity=None) -> CubicTrajectory:
     """A CubicTrajectory in absolute time from plain JointTrajectory data.
 
     points: (time_from_start_ns, positions, velocities) per point, in the order of
     joint_names (velocities may be empty: zero). The waypoint times are start +
-    time_from_start; if the first is after start, the trajectory starts at `current` (zero
-    velocity) at `start`. Raises TrajectoryError.
+    time_from_start and must increase strictly. The trajectory starts at `start` from the
+    current desired state (`current`, `current_velocity`, default zero): no jump in position
+    nor velocity. A first point at time_from_start 0 restates that start: it is accepted only
+    if it is the current desired state within START_POSITION_TOLERANCE and
+    START_VELOCITY_TOLERANCE (and then dropped); negative times are refused. Raises
+    TrajectoryError.
     """
     names = list(joint_names)
     if sorted(names) != sorted(contract.JOINT_NAMES) or len(names) != 3:
@@ -87,7 +158,10 @@ def trajectory_from_points(joint_names: Sequence[str], points, start: float, cur
                               f'got {names}')
     if not points:
         raise TrajectoryError('no points')
-    times, pos, vel = [], [], []
+    cur = np.asarray(current, float)
+    cur_v = np.zeros(3) if current_velocity is None else np.asarray(current_velocity, float)
+    times, pos, vel = [start], [list(cur)], [list(cur_v)]
+    last_ns = None
     for i, (t_ns, p, v) in enumerate(points):
         try:
             q = contract.ordered_values(names, p, contract.JOINT_NAMES, f'points[{i}].positions')
@@ -96,13 +170,26 @@ def trajectory_from_points(joint_names: Sequence[str], points, start: float, cur
         except contract.MessageError as exc:
             raise TrajectoryError(str(exc)) from exc
         t_ns = int(t_ns)
+        if t_ns < 0:
+            raise TrajectoryError(f'points[{i}].time_from_start = {t_ns * 1e-9:.9g} s is negative')
+        if last_ns is not None and t_ns <= last_ns:
+            raise TrajectoryError(f'points[{i}].time_from_start = {t_ns * 1e-9:.9g} s does not '
+                                  f'follow {last_ns * 1e-9:.9g} s (times must increase strictly)')
+        last_ns = t_ns
+        if t_ns == 0:
+            dp = float(np.abs(np.asarray(q) - cur).max())
+            dv = float(np.abs(np.asarray(qd) - cur_v).max())
+            if dp > START_POSITION_TOLERANCE or dv > START_VELOCITY_TOLERANCE:
+                raise TrajectoryError(
+                    f'points[{i}] at time_from_start 0 would be a jump from the current desired '
+                    f'state: {dp:.3g} rad, {dv:.3g} rad/s (at most {START_POSITION_TOLERANCE:g} '
+                    f'rad, {START_VELOCITY_TOLERANCE:g} rad/s); give it a duration')
+            continue                      # restates the start
         times.append(start + t_ns // 1_000_000_000 + (t_ns % 1_000_000_000) * 1e-9)
         pos.append(q)
         vel.append(qd)
-    if times[0] > start:
-        times.insert(0, start)
-        pos.insert(0, list(current))
-        vel.insert(0, [0.0, 0.0, 0.0])
+    if len(times) == 1:
+        raise TrajectoryError('no point after the start (a single point at time_from_start 0)')
     return CubicTrajectory(times, pos, vel, angle_limits=angle_limits)
 
 
@@ -122,13 +209,35 @@ class StepResult:
     inputs: str = 'complete'  # how the inputs were matched (ControlLoop: sync reason)
 
 
+class _Hold:
+    """A desired orientation held still."""
+
+    def __init__(self, position):
+        self.position = np.asarray(position, float).copy()
+
+    def sample(self, t: float) -> ReferenceSample:
+        return ReferenceSample(self.position.copy(), np.zeros(3), np.zeros(3))
+
+
+class _Switch:
+    """The previous desired motion until switch_t (inclusive), then the new reference."""
+
+    def __init__(self, previous, new: CubicTrajectory, switch_t: float):
+        self.previous, self.new, self.switch_t = previous, new, switch_t
+
+    def sample(self, t: float) -> ReferenceSample:
+        return self.previous.sample(t) if t <= self.switch_t else self.new.sample(t)
+
+
 class ImpedanceController:
     COUNT_KEYS = ('samples', 'holding', 'saturated', 'torque_missing', 'forces_missing',
-                  'references_accepted', 'references_refused')
+                  'references_accepted', 'references_refused', 'gain_changes')
 
     def __init__(self, params, target: TargetImpedance, *, force_lag_compensation: bool = True,
-                 residual_filter_hz: float = 20.0):
-        """params: the robot description (shoulder_description.load_parameters)."""
+                 residual_filter_hz: float = 20.0, reference_margin: float = 0.8):
+        """params: the robot description (shoulder_description.load_parameters);
+        reference_margin: the fraction of the force limits a reference may need
+        (shoulder_impedance.feasibility)."""
         self.params = params
         self.target = target
         self.dynamics = ShoulderDynamics(params)
@@ -137,13 +246,20 @@ class ImpedanceController:
         self.lag_compensation = bool(force_lag_compensation)
         self.lag = ForceLagCompensation(params.force_time_constant, params.force_limits)
         self.residual = ResidualMonitor(target, residual_filter_hz)
+        self.residual_filter_hz = float(residual_filter_hz)
+        self.feasibility = ReferenceFeasibility(self.dynamics, params.force_limits,
+                                                margin=reference_margin)
         self.trajectory: CubicTrajectory | None = None
         self.hold: np.ndarray | None = None
+        self._source = None            # what theta_d follows: _Hold, CubicTrajectory, _Switch
         self.last_stamp_ns: int | None = None
         self._last_t: float | None = None
         self._pending_reference = None
+        self._seq = 0
+        self._ramp = None              # (t0, duration, from, to) of a gain change in progress
         self.counts = {k: 0 for k in self.COUNT_KEYS}
         self.events: list[tuple[str, str]] = []   # (level 'info'|'error', text): for the log
+        self.verdicts: list[ReferenceVerdict] = []
         self.last_error = ''
 
     # ------------------------------------------------------------------ reference
@@ -151,39 +267,77 @@ class ImpedanceController:
     def reference_active(self) -> bool:
         return self.trajectory is not None
 
-    def _current_desired(self, t: float) -> np.ndarray:
-        if self.trajectory is not None:
-            return self.trajectory.sample(t).position
-        return self.hold if self.hold is not None else np.zeros(3)
+    def desired(self, t: float) -> ReferenceSample:
+        """theta_d, its rate and acceleration at t (the hold before the first sample: zero)."""
+        if self._source is None:
+            return ReferenceSample(np.zeros(3) if self.hold is None else self.hold.copy(),
+                                   np.zeros(3), np.zeros(3))
+        return self._source.sample(t)
 
-    def set_reference(self, joint_names, points, stamp_ns: int = 0) -> str:
+    def _current_desired(self, t: float) -> np.ndarray:
+        return self.desired(t).position
+
+    def set_reference(self, joint_names, points, stamp_ns: int = 0, ref_id: str = '') -> str:
         """Install a reference (points as for trajectory_from_points); returns what happened.
 
-        stamp_ns > 0: the waypoint times count from that stamp; 0: from the latest sample, or,
-        before the first sample, from the first sample (kept pending until then). A refused
-        reference (TrajectoryError, counted) leaves the active one in force.
+        stamp_ns > 0: the waypoint times count from that stamp, which must not be before the
+        latest sample (a stamp in the past is refused); until then the previous desired motion
+        goes on. stamp_ns 0: they count from the latest sample. Before the first sample the
+        reference is kept pending and decided at the first sample. The reference starts from
+        the desired state (position and velocity) at its start, and must be feasible
+        (shoulder_impedance.feasibility: the actuator forces its motion needs within the
+        margin of the force limits). Every reference gets a ReferenceVerdict (self.verdicts,
+        take_verdicts). A refused one raises TrajectoryError (counted) and leaves the
+        active one in force. ref_id: the reference's header.frame_id, echoed in the verdict.
         """
-        if self.last_stamp_ns is None and stamp_ns == 0:
-            self._pending_reference = (list(joint_names), list(points))
-            return self._event('info', 'reference received; starts with the first '
+        self._seq += 1
+        seq = self._seq
+        stamp_ns = int(stamp_ns)
+        if self.last_stamp_ns is None:
+            if self._pending_reference is not None:
+                old = self._pending_reference
+                self._refuse(old[0], old[3], old[4], f'superseded by reference #{seq} before '
+                                                     f'the first sample')
+            self._pending_reference = (seq, list(joint_names), list(points), stamp_ns, ref_id)
+            self.verdicts.append(ReferenceVerdict(seq, False, True, 'decided at the first '
+                                                  'platform_state sample', stamp_ns, ref_id))
+            return self._event('info', f'reference received (#{seq}); starts with the first '
                                        'platform_state sample')
-        now = self._last_t if self._last_t is not None else 0.0
-        start = stamp_seconds(stamp_ns) if stamp_ns > 0 else now
-        return self._install(joint_names, points, start, now)
+        return self._install(seq, joint_names, points, stamp_ns, ref_id)
 
-    def _install(self, joint_names, points, start: float, now: float) -> str:
+    def _refuse(self, seq, stamp_ns, ref_id, why: str):
+        self.counts['references_refused'] += 1
+        self.last_error = f'reference refused (#{seq}): {why}'
+        self.events.append(('error', self.last_error))
+        self.verdicts.append(ReferenceVerdict(seq, False, False, why, stamp_ns, ref_id))
+        return TrajectoryError(self.last_error)
+
+    def _install(self, seq: int, joint_names, points, stamp_ns: int, ref_id: str) -> str:
+        now = self._last_t
+        start = stamp_seconds(stamp_ns) if stamp_ns > 0 else now
         try:
-            traj = trajectory_from_points(joint_names, points, start, self._current_desired(now),
-                                          self.params.angle_limits)
+            if stamp_ns > 0 and stamp_ns < self.last_stamp_ns:
+                raise TrajectoryError(
+                    f'header stamp {start:.9f} s is in the past (the current sample is '
+                    f'{now:.9f} s); stamp it zero to start at the next sample')
+            cur = self.desired(start)
+            traj = trajectory_from_points(joint_names, points, start, cur.position,
+                                          self.params.angle_limits, cur.velocity)
+            feas = self.feasibility.check(traj)
+            if not feas.feasible:
+                raise TrajectoryError(feas.reason)
         except TrajectoryError as exc:
-            self.counts['references_refused'] += 1
-            self.last_error = f'reference refused: {exc}'
-            self.events.append(('error', self.last_error))
-            raise TrajectoryError(self.last_error) from exc
+            raise self._refuse(seq, stamp_ns, ref_id, str(exc)) from exc
+        previous = self._source if self._source is not None else _Hold(self.hold)
+        self._source = _Switch(previous, traj, start)
         self.trajectory = traj
         self.counts['references_accepted'] += 1
-        return self._event('info', f'reference accepted: {len(points)} points from t = '
-                                   f'{start:.3f} s to {traj.end_time:.3f} s')
+        text = (f'reference accepted (#{seq}): {len(points)} points from t = {start:.3f} s to '
+                f'{traj.end_time:.3f} s, peak force {feas.peak_force:.4g} N of '
+                f'{feas.allowed:.4g} N allowed')
+        self.verdicts.append(ReferenceVerdict(seq, True, False, text, stamp_ns, ref_id, start,
+                                              traj.end_time, feas.peak_force, feas.allowed))
+        return self._event('info', text)
 
     def _event(self, level: str, text: str) -> str:
         self.events.append((level, text))
@@ -192,6 +346,64 @@ class ImpedanceController:
     def take_events(self) -> list[tuple[str, str]]:
         out, self.events = self.events, []
         return out
+
+    def take_verdicts(self) -> list[ReferenceVerdict]:
+        out, self.verdicts = self.verdicts, []
+        return out
+
+    # ------------------------------------------------------------------ gains
+    def gain_limits_check(self, target: TargetImpedance, rate_hz: float, **limits):
+        """validate_target at rate_hz with the robot inertia M(0); raises GainError."""
+        return validate_target(target, GainLimits(rate_hz, **limits),
+                               self.dynamics.mass_matrix(np.zeros(3)))
+
+    @property
+    def target_in_force(self) -> TargetImpedance:
+        """The target the law uses now (during a ramp, between the old and the new one)."""
+        return self.law.target
+
+    def set_target(self, target: TargetImpedance, ramp_time: float) -> str:
+        """Change the target impedance without a step in the commanded force.
+
+        From the next sample on, M_D, B_D and K_D move linearly from the ones in force to
+        the new ones over ramp_time seconds of sample time (sample k after the change uses
+        s = min(1, (t_k - t_change) / ramp_time), t_change the latest sample): a change of
+        the force that a sudden switch would cause at once is spread over ramp_time * rate
+        samples. Every intermediate target is a convex combination of two symmetric
+        positive definite triples, hence one itself, and stays within the validated bounds
+        (gains.validate_target). Before the first sample (or ramp_time 0) it applies at once.
+        """
+        self.counts['gain_changes'] += 1
+        self.target = target
+        if self._last_t is None or not ramp_time > 0.0:
+            self._ramp = None
+            self._apply_target(target)
+            return self._event('info', 'target impedance changed (applied at once)')
+        self._ramp = (self._last_t, float(ramp_time), self.law.target, target)
+        return self._event('info', f'target impedance changing: linear ramp over '
+                                   f'{ramp_time:g} s from t = {self._last_t:.4f} s')
+
+    def _apply_target(self, target: TargetImpedance):
+        self.law.target = target
+        self.residual.target = target
+
+    def _ramp_step(self, t: float):
+        t0, duration, a, b = self._ramp
+        s = min(1.0, (t - t0) / duration)
+        if s >= 1.0:
+            self._apply_target(b)
+            self._ramp = None
+            return
+        self._apply_target(TargetImpedance((1 - s) * a.inertia + s * b.inertia,
+                                           (1 - s) * a.damping + s * b.damping,
+                                           (1 - s) * a.stiffness + s * b.stiffness))
+
+    def set_residual_filter(self, cutoff_hz: float) -> str:
+        """A new eq. 21 residual filter: its state restarts at rest at the next sample (the
+        residual is an output only: the commanded force does not depend on it)."""
+        self.residual = ResidualMonitor(self.law.target, cutoff_hz)
+        self.residual_filter_hz = float(cutoff_hz)
+        return self._event('info', f'residual filter cutoff {cutoff_hz:g} Hz (filter restarted)')
 
     # ------------------------------------------------------------------ the control step
     def step(self, stamp_ns: int, theta, theta_dot, tau_base, measured_forces, *,
@@ -208,19 +420,24 @@ class ImpedanceController:
         t = stamp_seconds(stamp_ns)
         if self.last_stamp_ns is None:
             self.hold = theta.copy()
+            self._source = _Hold(self.hold)
             if self._pending_reference is not None:
-                names, points = self._pending_reference
+                seq, names, points, ref_stamp, ref_id = self._pending_reference
                 self._pending_reference = None
+                # decided as if it arrived at this sample (the latest one)
+                self.last_stamp_ns, self._last_t = stamp_ns, t
                 try:
-                    self._install(names, points, t, t)
+                    self._install(seq, names, points, ref_stamp, ref_id)
                 except TrajectoryError:
                     pass                      # counted and in self.events
+                self.last_stamp_ns = self._last_t = None
+        if isinstance(self._source, _Switch) and t > self._source.switch_t:
+            self._source = self._source.new          # the previous motion is over
+        if self._ramp is not None:
+            self._ramp_step(t)
         holding = self.trajectory is None
-        if holding:
-            th_d, th_d_dot, th_d_ddot = self.hold, np.zeros(3), np.zeros(3)
-        else:
-            ref = self.trajectory.sample(t)
-            th_d, th_d_dot, th_d_ddot = ref.position, ref.velocity, ref.acceleration
+        ref = self.desired(t)
+        th_d, th_d_dot, th_d_ddot = ref.position, ref.velocity, ref.acceleration
         tau_b = np.zeros(3) if tau_base is None else np.asarray(tau_base, float)
         tau_e = generalized_from_base_torque(theta, tau_b)         # tau_e = E^T tau_base
         out = self.law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e)  # eqs. 18-20

@@ -25,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from shoulder_impedance import controller as ctl
 from shoulder_impedance.gains import GainError
+from shoulder_impedance.settings import LIVE_PARAMETERS, LiveSettings
 from shoulder_impedance.sync import SyncError
 from shoulder_impedance.trajectory import TrajectoryError
 from shoulder_kinematics import contract
@@ -38,43 +39,81 @@ class ImpedanceControllerNode(Node):
     def __init__(self):
         super().__init__('impedance_controller')
         d = ri.declare
-        params_file = d(self, 'params_file', '', 'robot description YAML; empty: the installed default')
-        wn_hz = d(self, 'natural_frequency_hz', 4.0,
-                  'target natural frequency omega_n / (2 pi) [Hz] (seed eqs. 22-23)',
-                  float_range_=(0.01, 100.0))
-        zeta = d(self, 'damping_ratio', 0.5, 'target damping ratio zeta (seed eqs. 22-23)',
-                 float_range_=(0.01, 10.0))
-        m_d = d(self, 'desired_inertia', [0.5, 0.5, 0.1],
-                'diagonal of the desired inertia M_D [kg m^2] (theta_x, theta_y, theta_z)')
-        m_full = d(self, 'inertia_matrix', [0.0],
-                   'M_D as 9 row-major values [kg m^2]; [0.0]: design from omega_n, zeta, '
-                   'desired_inertia. Give all three matrices or none')
-        b_full = d(self, 'damping_matrix', [0.0], 'B_D as 9 row-major values [N m s/rad]')
-        k_full = d(self, 'stiffness_matrix', [0.0], 'K_D as 9 row-major values [N m/rad]')
+        params_file = d(self, 'params_file', '', 'robot description YAML; empty: the installed '
+                        'default (read-only: restart the node to change it)')
+        self.rate_hz = d(self, 'control_rate_hz', 1000.0,
+                         'the rate of the samples [Hz], for the stability bounds of the gains '
+                         '(omega_n dt, eig(M_D^-1 B_D) dt) and the residual filter (at most '
+                         'half of it); read-only', float_range_=(1.0, 100000.0))
+        # live (read_only=False), validated as a whole by on_set_parameters (settings.py);
+        # dynamic typing: one value or a list is accepted where the description says so
+        live = {}
+        dyn = {'read_only': False, 'dynamic_typing': True}
+        live['natural_frequency_hz'] = d(
+            self, 'natural_frequency_hz', 4.0,
+            'target natural frequency omega_n / (2 pi) [Hz], one value or three (theta_x, '
+            'theta_y, theta_z) (seed eqs. 22-23); not used when stiffness_matrix is given; every '
+            'mode: omega_n / control_rate_hz <= 0.1 / (2 pi). Live', **dyn)
+        live['damping_ratio'] = d(
+            self, 'damping_ratio', 0.5,
+            'target damping ratio zeta, one value or three (seed eqs. 22-23; with '
+            'stiffness_matrix alone: B_D from zeta, M_D and K_D); every mode within [0.1, 5]. '
+            'Live', **dyn)
+        live['desired_inertia'] = d(
+            self, 'desired_inertia', [0.5, 0.5, 0.1],
+            'diagonal of the desired inertia M_D [kg m^2] (theta_x, theta_y, theta_z), one value '
+            'or three; the robot inertia at theta = 0 at most 10 times M_D. Live', **dyn)
+        live['inertia_matrix'] = d(
+            self, 'inertia_matrix', [0.0],
+            'M_D as 9 row-major values [kg m^2]; [0.0]: not given. Give all three matrices, or '
+            'stiffness_matrix alone, or none (design from omega_n, zeta, desired_inertia). Live',
+            **dyn)
+        live['damping_matrix'] = d(self, 'damping_matrix', [0.0],
+                                   'B_D as 9 row-major values [N m s/rad]; [0.0]: not given; '
+                                   'eig(M_D^-1 B_D) / control_rate_hz <= 0.2. Live', **dyn)
+        live['stiffness_matrix'] = d(
+            self, 'stiffness_matrix', [0.0],
+            'K_D as 9 row-major values or its 3 diagonal values [N m/rad]; given alone: the '
+            'stiffness-only setting, B_D = 2 zeta M_D^1/2 (M_D^-1/2 K_D M_D^-1/2)^1/2 M_D^1/2 '
+            'from damping_ratio and desired_inertia; [0.0]: not given. Live', **dyn)
         lag_on = d(self, 'force_lag_compensation', True,
                    'pre-compensate the first-order force loop with the measured forces '
-                   '(then actuator_states of each sample is a required input)')
-        residual_cutoff = d(self, 'residual_filter_hz', 20.0,
-                            'cutoff of the critically damped low-pass applied to e and tau_e '
-                            'before the eq. 21 residual [Hz]; 0: raw finite differences',
-                            float_range_=(0.0, 1000.0))
-        self.input_timeout = d(
+                   '(then actuator_states of each sample is a required input); read-only')
+        live['residual_filter_hz'] = d(
+            self, 'residual_filter_hz', 20.0,
+            'cutoff of the critically damped low-pass applied to e and tau_e before the eq. 21 '
+            'residual [Hz]; 0: raw finite differences; at most control_rate_hz / 2. A change '
+            'restarts the filter (the residual only: the force does not depend on it). Live',
+            float_range_=(0.0, 1000.0), read_only=False)
+        live['input_timeout'] = d(
             self, 'input_timeout', 0.05,
             'steady-clock seconds a sample waits for a required input of its stamp '
             '(external_torque, actuator_states) before it is computed with the fallback '
-            '(checked every input_timeout / 2, at least every 0.5 s); 0: never wait',
-            float_range_=(0.0, 60.0))
+            '(checked every input_timeout / 2, at least every 0.5 s); 0: never wait. Live',
+            float_range_=(0.0, 60.0), read_only=False)
+        live['gain_ramp_time'] = d(
+            self, 'gain_ramp_time', 0.5,
+            'a live gain change moves M_D, B_D, K_D linearly from the old to the new values over '
+            'this many seconds of sample time (no step in the commanded force). Live',
+            float_range_=(0.01, 10.0), read_only=False)
         self.params = ri.load_description(params_file)
+        probe = ctl.ImpedanceController(self.params, ctl.target_from_parameters(4.0, 0.5, 0.5))
         try:
-            target = ctl.target_from_parameters(wn_hz, zeta, m_d, m_full, b_full, k_full)
+            self.settings = LiveSettings(
+                live, self.rate_hz, lambda t: probe.gain_limits_check(t, self.rate_hz))
         except GainError as exc:
             raise ri.fatal(self, f'invalid target impedance: {exc}')
-        self.controller = ctl.ImpedanceController(self.params, target,
-                                                  force_lag_compensation=lag_on,
-                                                  residual_filter_hz=residual_cutoff)
+        target = self.settings.target
+        self.input_timeout = self.settings.values['input_timeout']
+        self.controller = ctl.ImpedanceController(
+            self.params, target, force_lag_compensation=lag_on,
+            residual_filter_hz=self.settings.values['residual_filter_hz'])
         self.required = ctl.required_inputs(torque=True, forces=lag_on)
         self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
         self.gains = ctl.gains_json(target)
+        self._proposal = None
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.pub_cmd = self.create_publisher(JointState, contract.ACTUATOR_COMMANDS, ri.PUBLISH_QOS)
         self.pub_err = self.create_publisher(Vector3Stamped, contract.IMPEDANCE_ERROR, ri.PUBLISH_QOS)
@@ -87,18 +126,17 @@ class ImpedanceControllerNode(Node):
         self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_actuators,
                                  SYNC_INPUT_QOS)
         self.create_subscription(JointTrajectory, contract.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
+        self.pub_verdict = self.create_publisher(DiagnosticStatus, contract.REFERENCE_STATUS,
+                                                 ri.REFERENCE_STATUS_QOS)
         self.rejected = {'rejected_states': 0, 'rejected_torques': 0, 'rejected_actuator_states': 0}
         self.last_error = ''
         self.create_timer(1.0, self.publish_diagnostics)
         # input timeouts run on the steady clock (sim time stands still while the plant waits)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(min(max(self.input_timeout / 2.0, 0.002), 0.5), self.on_poll,
-                          clock=steady)
-        w = target.axis_natural_frequency() / (2 * math.pi)
+        self._steady = steady
+        self.poll_timer = self.create_timer(self._poll_period(), self.on_poll, clock=steady)
         self.get_logger().info(
-            f'impedance_controller: omega_n {[round(float(x), 3) for x in w]} Hz, zeta '
-            f'{[round(float(x), 3) for x in target.axis_damping_ratio()]}, M_D diag '
-            f'{[float(target.inertia[i, i]) for i in range(3)]} kg m^2, force-lag compensation '
+            f'impedance_controller: {self._gains_text(target)}, force-lag compensation '
             f'{"on" if lag_on else "off"}; inputs matched by stamp: {sorted(self.required)}, '
             f'input_timeout {self.input_timeout:g} s; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
@@ -153,12 +191,25 @@ class ImpedanceControllerNode(Node):
                    list(p.positions), list(p.velocities)) for p in msg.points]
         try:
             self.controller.set_reference(msg.joint_names, points,
-                                          contract.stamp_to_ns(msg.header.stamp))
+                                          contract.stamp_to_ns(msg.header.stamp),
+                                          msg.header.frame_id)
         except TrajectoryError:
             pass                               # counted; logged below
         self._log_events()
 
+    def _publish_verdicts(self):
+        for v in self.controller.take_verdicts():
+            values = {'verdict': v.verdict, 'seq': v.seq, 'stamp_ns': v.stamp_ns, 'id': v.ref_id}
+            if v.accepted:
+                values.update({'start': v.start, 'end': v.end, 'peak_force': v.peak_force,
+                               'allowed_force': v.allowed_force})
+            self.pub_verdict.publish(ri.diagnostic_status(
+                f'{self.get_namespace().rstrip("/")}/impedance_controller/reference',
+                DiagnosticStatus.ERROR if not (v.accepted or v.pending) else DiagnosticStatus.OK,
+                v.reason, values))
+
     def _log_events(self):
+        self._publish_verdicts()
         for level, text in self.controller.take_events():
             if level == 'error':
                 self.last_error = text
@@ -205,12 +256,74 @@ class ImpedanceControllerNode(Node):
                        'force_lag_compensation': self.controller.lag_compensation,
                        'last_error': self.last_error})
         values.update(self.gains)
+        values.update({'gains_ramping': self.controller._ramp is not None,
+                       'residual_filter_hz': self.controller.residual_filter_hz,
+                       'control_rate_hz': self.rate_hz})
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
             f'{self.get_namespace().rstrip("/")}/impedance_controller', level,
             message or (self.last_error if bad or fallback else 'ok'), values)]
         self.pub_diag.publish(arr)
+
+
+    # ------------------------------------------------------------------ live parameters
+    def _poll_period(self) -> float:
+        return min(max(self.input_timeout / 2.0, 0.002), 0.5)
+
+    @staticmethod
+    def _gains_text(target) -> str:
+        from shoulder_impedance.gains import modal_analysis
+        modes = modal_analysis(target)
+        return (f'modes omega_n {[round(float(x) / (2 * math.pi), 3) for x in modes.natural_frequency]} '
+                f'Hz, zeta {[round(float(x), 3) for x in modes.damping_ratio]}; M_D diag '
+                f'{[float(target.inertia[i, i]) for i in range(3)]} kg m^2, K_D diag '
+                f'{[round(float(target.stiffness[i, i]), 4) for i in range(3)]} N m/rad')
+
+    def on_set_parameters(self, parameters):
+        """Validate a change of live parameters as a whole; refuse it with the reason."""
+        from rcl_interfaces.msg import SetParametersResult
+        changes = {p.name: p.value for p in parameters if p.name in LIVE_PARAMETERS}
+        self._proposal = None
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            proposal = self.settings.propose(changes)
+        except GainError as exc:
+            why = f'parameter change refused, gains in force kept: {exc}'
+            self.last_error = why
+            self.get_logger().error(why)
+            return SetParametersResult(successful=False, reason=why)
+        self._proposal = proposal
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters):
+        """Apply the change validated by on_set_parameters (rclpy calls this after setting)."""
+        proposal, self._proposal = self._proposal, None
+        names = {p.name for p in parameters}
+        if proposal is None or not names & set(LIVE_PARAMETERS):
+            return
+        self.settings.accept(proposal)
+        v = proposal.values
+        c = self.controller
+        if proposal.target is not None:
+            c.set_target(proposal.target, v['gain_ramp_time'])
+            self.gains = ctl.gains_json(proposal.target)
+        if 'residual_filter_hz' in proposal.changed:
+            c.set_residual_filter(v['residual_filter_hz'])
+        if 'input_timeout' in proposal.changed:
+            self.input_timeout = v['input_timeout']
+            self.loop.sync.timeout = self.input_timeout
+            self.poll_timer.cancel()
+            self.destroy_timer(self.poll_timer)
+            self.poll_timer = self.create_timer(self._poll_period(), self.on_poll,
+                                                clock=self._steady)
+        text = f'parameters changed: {proposal.describe()}'
+        if proposal.target is not None:
+            text += (f'; new gains {self._gains_text(proposal.target)}, reached over '
+                     f'{v["gain_ramp_time"]:g} s')
+        self.get_logger().info(text)
+        self._log_events()
 
 
 def main(argv=None):

@@ -50,6 +50,10 @@ RECORD_QOS = QosSpec(depth=1000)
 # The reference is latched: a controller that starts later still gets the last one.
 REFERENCE_QOS = QosSpec(depth=1, transient_local=True)
 DIAGNOSTICS_QOS = QosSpec(depth=50)
+# The controller's verdict on each reference: latched with some history, so a sender that
+# subscribes before it publishes its reference cannot miss its verdict, and one that connects
+# late still finds it among the last ten.
+REFERENCE_STATUS_QOS = QosSpec(depth=10, transient_local=True)
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,7 @@ ACTUATOR_COMMANDS = 'actuator_commands'
 PLATFORM_STATE = 'platform_state'
 PLATFORM_POSE = 'platform_pose'
 REFERENCE = 'reference'
+REFERENCE_STATUS = 'reference_status'
 EXTERNAL_TORQUE = 'external_torque'
 IMPEDANCE_ERROR = 'impedance_error'
 IMPEDANCE_RESIDUAL = 'impedance_residual'
@@ -85,6 +90,9 @@ TOPICS: tuple[Topic, ...] = (
           'estimator -> tools: orientation quaternion in BASE_FRAME'),
     Topic(REFERENCE, 'trajectory_msgs/msg/JointTrajectory', REFERENCE_QOS,
           'user -> controller: waypoints of theta, cubic interpolation'),
+    Topic(REFERENCE_STATUS, 'diagnostic_msgs/msg/DiagnosticStatus', REFERENCE_STATUS_QOS,
+          'controller -> user, send_trajectory: the verdict on each reference (see '
+          'REFERENCE_STATUS_FORMAT)'),
     Topic(EXTERNAL_TORQUE, 'geometry_msgs/msg/WrenchStamped', PUBLISH_QOS,
           'plant/driver -> controller: torque about C in the base frame [N m]'),
     Topic(IMPEDANCE_ERROR, 'geometry_msgs/msg/Vector3Stamped', PUBLISH_QOS,
@@ -97,6 +105,17 @@ TOPICS: tuple[Topic, ...] = (
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS,
           'every node: status, counts, rates, latency'),
 )
+# reference_status, one DiagnosticStatus per reference received (and one more when a
+# reference received before the first sample is decided at that sample):
+REFERENCE_STATUS_FORMAT = (
+    "level OK = accepted or pending, ERROR = refused; message = why (or what was installed); "
+    "values: verdict (accepted | refused | pending), seq (1, 2, ...: the references the "
+    "controller received), stamp_ns (the reference's header stamp, integer ns), id (its "
+    "header.frame_id: the sender's token for the reference), start, end [s] and peak_force, "
+    "allowed_force [N] when accepted")
+REFERENCE_STATUS_KEYS = ('verdict', 'seq', 'stamp_ns', 'id', 'start', 'end', 'peak_force',
+                         'allowed_force')
+
 TOPIC_TYPES: dict[str, str] = {t.name: t.type for t in TOPICS}
 
 

@@ -25,6 +25,7 @@ PUBLISH_QOS = qos_profile(contract.PUBLISH_QOS)
 RECORD_QOS = qos_profile(contract.RECORD_QOS)
 REFERENCE_QOS = qos_profile(contract.REFERENCE_QOS)
 DIAGNOSTICS_QOS = qos_profile(contract.DIAGNOSTICS_QOS)
+REFERENCE_STATUS_QOS = qos_profile(contract.REFERENCE_STATUS_QOS)
 
 
 def diagnostic_status(name: str, level: int, message: str, values: dict, hardware_id: str = ''):
@@ -49,11 +50,12 @@ def int_range(lo: int, hi: int, step: int = 1):
 
 
 def declare(node, name: str, default, description: str, *, float_range_=None, int_range_=None,
-            read_only: bool = True, additional: str = ''):
-    """Declare a parameter with a description (and range); returns its value."""
+            read_only: bool = True, additional: str = '', dynamic_typing: bool = False):
+    """Declare a parameter with a description (and range); returns its value.
+    dynamic_typing: any type is accepted (the node checks the value itself)."""
     from rcl_interfaces.msg import ParameterDescriptor
     d = ParameterDescriptor(description=description, read_only=read_only,
-                            additional_constraints=additional)
+                            additional_constraints=additional, dynamic_typing=dynamic_typing)
     if float_range_ is not None:
         d.floating_point_range = float_range(*float_range_)
     if int_range_ is not None:
@@ -198,6 +200,153 @@ def node_help(node_factory, prog: str) -> str:
     return '\n'.join(lines)
 
 
+# ---------------------------------------------------------------------------- start-up checks
+def ros_argument_sources(argv) -> tuple[list[str], list[tuple[str, str]]]:
+    """(params files, [(node prefix or '', name)] of -p/--param) among argv's --ros-args."""
+    files, params = [], []
+    inside = False
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == '--ros-args':
+            inside = True
+        elif a == '--':
+            inside = False
+        elif inside and a == '--params-file' and i + 1 < len(args):
+            files.append(args[i + 1])
+            i += 1
+        elif inside and a in ('-p', '--param') and i + 1 < len(args):
+            rule = args[i + 1].split(':=', 1)[0]
+            node, _, name = rule.rpartition(':')
+            params.append((node, name))
+            i += 1
+        elif inside and a in ('-r', '--remap', '-e', '--enclave', '--log-level',
+                              '--log-config-file', '--log-file-name') and i + 1 < len(args):
+            i += 1
+        i += 1
+    return files, params
+
+
+def params_file_entries(path: str) -> list[tuple[str, list[str]]]:
+    """(node key, parameter names) of a ROS 2 parameters file, as rcl_yaml_param_parser reads
+    it: nested keys above `ros__parameters` are namespaces joined with '/', nested keys below
+    it are parameter namespaces joined with '.'."""
+    import yaml
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    out = []
+
+    def names(d, prefix=''):
+        for k, v in d.items():
+            n = f'{prefix}.{k}' if prefix else str(k)
+            if isinstance(v, dict):
+                yield from names(v, n)
+            else:
+                yield n
+
+    def walk(prefix, d):
+        if not isinstance(d, dict):
+            return
+        for k, v in d.items():
+            if k == 'ros__parameters' or not isinstance(v, dict):
+                continue
+            key = f'{prefix}/{k}' if prefix else str(k)
+            if isinstance(v.get('ros__parameters'), dict):
+                out.append((key, list(names(v['ros__parameters']))))
+            walk(key, v)
+    walk('', data)
+    return out
+
+
+def node_key_matches(key: str, fqn: str) -> bool:
+    r"""Whether a parameters-file node key applies to the node `fqn`, as rclpy decides it
+    (rclpy/src/rclpy/_rclpy_pybind11 parameter overrides: a leading '/' is added, then
+    '/*' becomes the regex (/\w+), so '/**' becomes (/\w+)*, and the key must match the
+    whole fully qualified name)."""
+    import re
+    name = key if key.startswith('/') else '/' + key
+    pattern = name.replace('/*', r'(/\w+)')          # no escaping, as rclpy does
+    try:
+        return re.fullmatch(pattern, fqn) is not None
+    except re.error:
+        return False
+
+
+def check_parameter_overrides(node, argv) -> tuple[list[tuple[str, str]], bool]:
+    """Report the parameters given to `node` that it does not declare, and the parameters
+    files that do not apply to it. Returns ([(level, text)], fatal).
+
+    Rules (a typo in a gain is dangerous on a hydraulic arm, so what is surely meant for
+    this node is fatal):
+    * `-p name:=value` (or `-p this_node:name:=value`) naming an undeclared parameter: ERROR,
+      fatal;
+    * a params-file key that names this node without wildcards (`/ns/node`, `ns: node:`):
+      undeclared parameters under it are ERROR, fatal;
+    * a key with wildcards (`/**`, `/ns/*`): undeclared parameters under it are WARN only (one
+      file may serve several nodes);
+    * a key without wildcards whose last name is this node's name but which resolves to
+      another fully qualified name (e.g. `impedance_controller:` -> /impedance_controller for
+      the node /shoulder/impedance_controller): ERROR, fatal (its parameters would be ignored);
+    * a params file with no key for this node: WARN (it may serve other nodes: bringup passes
+      the same files to every node).
+    Undeclared overrides that none of these explains (rclpy's node._parameter_overrides):
+    ERROR, fatal.
+    """
+    fqn = node.get_fully_qualified_name()
+    base = node.get_name()
+    declared = lambda n: node.has_parameter(n)  # noqa: E731
+    out, fatal = [], False
+    explained = set()
+    files, cli = ros_argument_sources(argv)
+    unknown_cli = sorted({n for prefix, n in cli
+                          if (not prefix or prefix in (base, fqn)) and not declared(n)})
+    if unknown_cli:
+        out.append(('error', f'unknown parameter(s) {unknown_cli} given with -p: {fqn} '
+                             f'declares no such parameter (ros2 param list {fqn})'))
+        fatal = True
+        explained.update(unknown_cli)
+    for path in files:
+        try:
+            entries = params_file_entries(path)
+        except Exception as exc:  # noqa: BLE001 - rcl parsed it already; say why we cannot
+            out.append(('warn', f'params file {path}: cannot read it to check it: {exc}'))
+            continue
+        matching = [(k, names) for k, names in entries if node_key_matches(k, fqn)]
+        for key, names in matching:
+            unknown = sorted(n for n in names if not declared(n))
+            explained.update(unknown)
+            if not unknown:
+                continue
+            if '*' in key:
+                out.append(('warn', f'params file {path}: key {key!r} gives parameter(s) '
+                                    f'{unknown} that {fqn} does not declare (a wildcard key: '
+                                    f'they may be meant for other nodes)'))
+            else:
+                out.append(('error', f'params file {path}: key {key!r} gives unknown '
+                                     f'parameter(s) {unknown} to {fqn}'))
+                fatal = True
+        for key, names in entries:
+            if '*' in key or node_key_matches(key, fqn):
+                continue
+            if key.rstrip('/').split('/')[-1] == base:
+                resolved = key if key.startswith('/') else '/' + key
+                out.append(('error', f'params file {path}: key {key!r} names this node but '
+                                     f'resolves to {resolved}, not {fqn} (namespace?): its '
+                                     f'parameters {names} would be ignored; key it {fqn!r} '
+                                     f'or {"/**/" + base!r}'))
+                fatal = True
+        if not matching:
+            out.append(('warn', f'params file {path} has no key for {fqn} (keys: '
+                                f'{[k for k, _ in entries]})'))
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    rest = sorted(n for n in overrides if not declared(n) and n not in explained)
+    if rest:
+        out.append(('error', f'unknown parameter(s) {rest} given to {fqn} by the ROS arguments'))
+        fatal = True
+    return out, fatal
+
+
 def run_node(node_factory, argv=None):
     """rclpy boilerplate shared by every node executable.
 
@@ -205,8 +354,9 @@ def run_node(node_factory, argv=None):
       rclpy;
     * rclpy.init with ros_arguments(argv): the node runs in contract.DEFAULT_NAMESPACE unless
       the user remaps `__ns`; unparsable ROS arguments: message, return 2;
-    * build the node with node_factory(), declare `executor` (events | single_threaded) and
-      spin until SIGINT/SIGTERM (logged as `stopped (SIGINT)`) or shutdown;
+    * build the node with node_factory(), declare `executor` (events | single_threaded),
+      check the parameters it was given (check_parameter_overrides: unknown names, params
+      files that do not apply; exit 2 when fatal) and spin until SIGINT/SIGTERM (logged as `stopped (SIGINT)`) or shutdown;
     * always call node.close() if the node has one (e.g. the recorder closes its file), then
       destroy the node and shut rclpy down.
     Returns the exit code: 0 after a normal stop, the code of a SystemExit raised by the node
@@ -255,6 +405,13 @@ def run_node(node_factory, argv=None):
             executor = SingleThreadedExecutor()
         else:
             node.get_logger().fatal(f'executor must be events or single_threaded, got {kind!r}')
+            raise SystemExit(2)
+        problems, fatal_params = check_parameter_overrides(node, argv)
+        for level, text in problems:
+            getattr(node.get_logger(), level)(text)
+        if fatal_params:
+            node.get_logger().fatal('refusing to start: unknown parameters or a parameters '
+                                    'file key that does not match this node (see above)')
             raise SystemExit(2)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():

@@ -32,7 +32,7 @@ from shoulder_kinematics.dynamics import ShoulderDynamics
 @dataclass(frozen=True)
 class Feasibility:
     feasible: bool
-    peak_force: float        # the largest |F_i| over the samples [N]
+    peak_force: float        # the largest |F_i| of the distributed forces over the samples [N]
     peak_time: float         # when [s]
     peak_actuator: int       # 1..4
     allowed: float           # margin * the force limit on the side of the peak [N]
@@ -86,24 +86,27 @@ class ReferenceFeasibility:
     def check(self, traj: CubicTrajectory, t_from: float | None = None) -> Feasibility:
         peak, peak_t, peak_i, allowed = 0.0, float(traj.times[0]), 1, self.margin * self.f_max
         ts = self.sample_times(traj, t_from)
+        lo, hi = self.distribution.f_min, self.distribution.f_max
         for t in ts:
             theta, tau = self.torque(traj, float(t))
             f = self.distribution.minimum_norm(theta, tau)
+            if f.min() < lo or f.max() > hi:
+                # outside the margin: the null-space shift the controller would use (the
+                # minimax one, within margin x the limits), or nothing keeps all four within
+                d = self.distribution.distribute(theta, tau)
+                if d.saturated:
+                    j = int(np.argmax(np.abs(f)))
+                    return Feasibility(
+                        False, float(abs(f[j])), float(t), j + 1,
+                        self.margin * abs(self.f_max if f[j] > 0 else self.f_min), ts.size,
+                        f'too fast for the actuators: at t = {t:.4g} s it needs '
+                        f'{f[j]:.4g} N on actuator_{j + 1} (minimum-norm forces '
+                        f'{np.round(f, 1).tolist()} N; no distribution keeps all four within '
+                        f'{self.margin:g} x the force limits [{self.f_min:g}, {self.f_max:g}] '
+                        f'N); slow it down')
+                f = d.forces
             i = int(np.argmax(np.abs(f)))
             if abs(f[i]) > peak:
                 peak, peak_t, peak_i = float(abs(f[i])), float(t), i + 1
                 allowed = self.margin * (self.f_max if f[i] > 0 else -self.f_min)
-            lo, hi = self.distribution.f_min, self.distribution.f_max
-            if f.min() >= lo and f.max() <= hi:
-                continue                      # the minimum-norm forces are within the margin
-            if self.distribution.distribute(theta, tau).saturated:
-                j = int(np.argmax(np.abs(f)))
-                side = self.f_max if f[j] > 0 else self.f_min
-                return Feasibility(
-                    False, float(abs(f[j])), float(t), j + 1, self.margin * abs(side), ts.size,
-                    f'too fast for the actuators: at t = {t:.4g} s it needs '
-                    f'{f[j]:.4g} N on actuator_{j + 1} (minimum-norm forces '
-                    f'{np.round(f, 1).tolist()} N; no distribution keeps all four within '
-                    f'{self.margin:g} x the force limits [{self.f_min:g}, {self.f_max:g}] N); '
-                    f'slow it down')
         return Feasibility(True, peak, peak_t, peak_i, allowed, ts.size, '')

@@ -209,7 +209,7 @@ def validate_target(target: TargetImpedance, limits: GainLimits, robot_inertia=N
     wdt = modes.natural_frequency.max() * dt
     if wdt > limits.max_omega_dt:
         raise GainError(
-            f'too fast for the sampled loop at {limits.rate_hz:g} Hz: omega_n dt = {wdt:.3g} '
+            f'too fast for the sampled loop at {limits.rate_hz:g} Hz: omega_n dt = {wdt:.4g} '
             f'(omega_n {modes.natural_frequency.max() / (2 * math.pi):.3g} Hz) > '
             f'{limits.max_omega_dt:g}, i.e. omega_n at most '
             f'{limits.max_omega_dt * limits.rate_hz / (2 * math.pi):.3g} Hz')

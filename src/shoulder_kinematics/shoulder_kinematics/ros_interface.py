@@ -408,7 +408,11 @@ def run_node(node_factory, argv=None):
             raise SystemExit(2)
         problems, fatal_params = check_parameter_overrides(node, argv)
         for level, text in problems:
-            getattr(node.get_logger(), level)(text)
+            # one call site per severity (rclpy refuses to change it between calls)
+            if level == 'error':
+                node.get_logger().error(text)
+            else:
+                node.get_logger().warn(text)
         if fatal_params:
             node.get_logger().fatal('refusing to start: unknown parameters or a parameters '
                                     'file key that does not match this node (see above)')

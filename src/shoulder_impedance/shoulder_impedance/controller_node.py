@@ -8,6 +8,13 @@ that topic shows it was lost; it is then computed with the documented fallback (
 newest older one, counted as torque_missing; forces: no compensation, counted as
 forces_missing), a throttled warning and a WARN on /diagnostics. For each computed sample it
 publishes actuator_commands, impedance_error and impedance_residual stamped with the sample.
+
+References: every one gets a verdict on reference_status (accepted / refused and why /
+pending until the first sample; shoulder_impedance.controller.ReferenceVerdict), see the
+library for the checks (feasibility through the dynamics, times, stamps). Live parameters:
+the gains, gain_ramp_time, residual_filter_hz and input_timeout are validated as a whole in
+on_set_parameters (shoulder_impedance.settings: refused with the reason, the old values kept)
+and applied in on_parameters_set (a gain change ramps over gain_ramp_time: no force step).
 """
 from __future__ import annotations
 

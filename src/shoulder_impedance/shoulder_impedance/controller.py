@@ -134,23 +134,26 @@ class ReferenceVerdict:
         return 'pending' if self.pending else ('accepted' if self.accepted else 'refused')
 
 
-# a waypoint at time_from_start 0 restates the start: it must be the current desired state
+# a waypoint at time_from_start 0 restates the start; farther than this from the current
+# desired state it is reported in the verdict (and still not jumped to)
 START_POSITION_TOLERANCE = 1e-3      # [rad] (the LVDT noise gives ~5e-5 rad)
 START_VELOCITY_TOLERANCE = 1e-2      # [rad/s]
 
 
 def trajectory_from_points(joint_names: Sequence[str], points, start: float, current,
-                           angle_limits=None, current_velocity=None) -> CubicTrajectory:
+                           angle_limits=None, current_velocity=None,
+                           notes: list | None = None) -> CubicTrajectory:
     """A CubicTrajectory in absolute time from plain JointTrajectory data.
 
     points: (time_from_start_ns, positions, velocities) per point, in the order of
     joint_names (velocities may be empty: zero). The waypoint times are start +
-    time_from_start and must increase strictly. The trajectory starts at `start` from the
-    current desired state (`current`, `current_velocity`, default zero): no jump in position
-    nor velocity. A first point at time_from_start 0 restates that start: it is accepted only
-    if it is the current desired state within START_POSITION_TOLERANCE and
-    START_VELOCITY_TOLERANCE (and then dropped); negative times are refused. Raises
-    TrajectoryError.
+    time_from_start and must increase strictly; negative times are refused. The trajectory
+    starts at `start` from the current desired state (`current`, `current_velocity`, default
+    zero): no jump in position nor velocity. A first point at time_from_start 0 names the
+    start: it is replaced by the current desired state (a scenario that starts "at the
+    origin" while the platform is elsewhere moves from where it is); if it is farther than
+    START_POSITION_TOLERANCE / START_VELOCITY_TOLERANCE from it, a note says so (appended to
+    `notes`). At least one point after the start is needed. Raises TrajectoryError.
     """
     names = list(joint_names)
     if sorted(names) != sorted(contract.JOINT_NAMES) or len(names) != 3:
@@ -179,12 +182,12 @@ def trajectory_from_points(joint_names: Sequence[str], points, start: float, cur
         if t_ns == 0:
             dp = float(np.abs(np.asarray(q) - cur).max())
             dv = float(np.abs(np.asarray(qd) - cur_v).max())
-            if dp > START_POSITION_TOLERANCE or dv > START_VELOCITY_TOLERANCE:
-                raise TrajectoryError(
-                    f'points[{i}] at time_from_start 0 would be a jump from the current desired '
-                    f'state: {dp:.3g} rad, {dv:.3g} rad/s (at most {START_POSITION_TOLERANCE:g} '
-                    f'rad, {START_VELOCITY_TOLERANCE:g} rad/s); give it a duration')
-            continue                      # restates the start
+            if (dp > START_POSITION_TOLERANCE or dv > START_VELOCITY_TOLERANCE) and \
+                    notes is not None:
+                notes.append(f'points[{i}] at time_from_start 0 is {dp:.3g} rad, {dv:.3g} '
+                             f'rad/s from the current desired state: the reference starts '
+                             f'from the current desired state instead (no jump)')
+            continue                      # the start is the current desired state
         times.append(start + t_ns // 1_000_000_000 + (t_ns % 1_000_000_000) * 1e-9)
         pos.append(q)
         vel.append(qd)
@@ -321,8 +324,9 @@ class ImpedanceController:
                     f'header stamp {start:.9f} s is in the past (the current sample is '
                     f'{now:.9f} s); stamp it zero to start at the next sample')
             cur = self.desired(start)
+            notes = []
             traj = trajectory_from_points(joint_names, points, start, cur.position,
-                                          self.params.angle_limits, cur.velocity)
+                                          self.params.angle_limits, cur.velocity, notes)
             feas = self.feasibility.check(traj)
             if not feas.feasible:
                 raise TrajectoryError(feas.reason)
@@ -334,7 +338,7 @@ class ImpedanceController:
         self.counts['references_accepted'] += 1
         text = (f'reference accepted (#{seq}): {len(points)} points from t = {start:.3f} s to '
                 f'{traj.end_time:.3f} s, peak force {feas.peak_force:.4g} N of '
-                f'{feas.allowed:.4g} N allowed')
+                f'{feas.allowed:.4g} N allowed' + ''.join(f'; {n}' for n in notes))
         self.verdicts.append(ReferenceVerdict(seq, True, False, text, stamp_ns, ref_id, start,
                                               traj.end_time, feas.peak_force, feas.allowed))
         return self._event('info', text)

@@ -136,7 +136,7 @@ def test_past_stamped_and_zero_duration_references_are_refused(ros_graph, params
     latest = first[-1]['ns']
     cases = [
         ([([0.1, 0.0, 0.0], 2.0)], latest - 1_000_000, 'in the past'),   # before sample 5
-        ([([0.1, 0.0, 0.0], 0.0)], 0, 'jump from the current desired state'),   # zero duration
+        ([([0.1, 0.0, 0.0], 0.0)], 0, 'no point after the start'),    # zero duration
         ([([0.1, 0.0, 0.0], 1e-9)], 0, 'too fast for the actuators'),     # 1 ns
     ]
     for i, (points, stamp, words) in enumerate(cases):

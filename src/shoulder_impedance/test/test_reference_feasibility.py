@@ -163,7 +163,7 @@ BAD_REFERENCES = {
     'negative_time': ([(-1_000_000, [0.1, 0.0, 0.0], [])], 0, 'is negative'),
     'not_increasing': (pts(([0.1, 0, 0], 1.0), ([0.2, 0, 0], 1.0)), 0, 'does not follow'),
     'decreasing': (pts(([0.1, 0, 0], 2.0), ([0.2, 0, 0], 1.0)), 0, 'does not follow'),
-    'zero_duration_jump': (pts(([0.1, 0, 0], 0.0)), 0, 'jump from the current desired state'),
+    'zero_duration_step': (pts(([0.1, 0, 0], 0.0)), 0, 'no point after the start'),
     'zero_duration_alone': (pts(([0.0, 0, 0], 0.0)), 0, 'no point after the start'),
     'stamp_in_the_past': (pts(([0.1, 0, 0], 2.0)), ns(5) - 1, 'in the past'),
     'outside_workspace': (pts(([0.9, -0.2, 0.25], 3.0)), 0, 'leaves the workspace'),
@@ -187,14 +187,25 @@ def test_bad_references_are_refused_with_the_reason(params, case):
     assert r.holding                                   # the hold goes on
 
 
-def test_a_zero_time_point_at_the_current_state_is_the_start(params):
+def test_a_zero_time_point_is_the_start_never_a_jump(params):
     c = controller(params)
     c.set_reference(NAMES, pts(([0.0, 0.0, 0.0], 0.0), ([0.3, -0.2, 0.25], 3.0)),
                     ref_id='scenario')
     (v,) = c.take_verdicts()
-    assert v.verdict == 'accepted' and v.ref_id == 'scenario'
+    assert v.verdict == 'accepted' and v.ref_id == 'scenario' and 'points[0]' not in v.reason
     assert 0.0 < v.peak_force < v.allowed_force == pytest.approx(0.8 * 1500.0)
     np.testing.assert_array_equal(c.trajectory.times, [v.start, v.start + 3.0])
+    # from elsewhere (a platform that starts at 0.05 rad): it starts where the desired state
+    # is, the verdict says so, and the first sample has no step in theta_d
+    c = ctl.ImpedanceController(params, design_gains(hz_to_rad_s(4.0), 0.5, [0.5, 0.5, 0.1]))
+    held = np.array([0.05, 0.0, 0.0])
+    c.step(T0_NS, held, np.zeros(3), None, None)
+    c.set_reference(NAMES, pts(([0.0, 0.0, 0.0], 0.0), ([0.1, 0.05, -0.1], 1.0)))
+    (v,) = c.take_verdicts()
+    assert v.verdict == 'accepted' and 'points[0] at time_from_start 0 is 0.05 rad' in v.reason
+    np.testing.assert_array_equal(c.trajectory.positions[0], held)
+    r = c.step(ns(1), held, np.zeros(3), None, None)
+    assert np.abs(r.theta_d - held).max() < 1e-5
 
 
 def test_verdicts_of_pending_references(params):

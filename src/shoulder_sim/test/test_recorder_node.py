@@ -14,6 +14,7 @@ import time
 
 import pytest
 
+from shoulder_kinematics import contract
 from shoulder_sim.recording import read_recording, topic_arrays
 
 pytestmark = pytest.mark.integration
@@ -148,7 +149,7 @@ def test_recorder_closes_the_file_on_signal(tmp_path, processes, ros_env, sig):
     assert code == 0, out
     assert f'stopped ({sig.name})' in out, out
     assert f'/shoulder/actuator_states: {N_MESSAGES}' in out, out
-    assert 'recording 11 topics to' in out
+    assert f'recording {len(contract.TOPICS)} topics to' in out
     _check_recording(path, truncated=False)
 
 

@@ -91,8 +91,8 @@ class ReferenceFeasibility:
             theta, tau = self.torque(traj, float(t))
             f = self.distribution.minimum_norm(theta, tau)
             if f.min() < lo or f.max() > hi:
-                # outside the margin: the null-space shift the controller would use (the
-                # minimax one, within margin x the limits), or nothing keeps all four within
+                # outside the margin: the null-space shift with the smallest peak force
+                # within margin x the limits (distribution.minimax_shift), if there is one
                 d = self.distribution.distribute(theta, tau)
                 if d.saturated:
                     j = int(np.argmax(np.abs(f)))

@@ -111,6 +111,13 @@ class ImpedanceControllerNode(Node):
         except GainError as exc:
             raise ri.fatal(self, f'invalid target impedance: {exc}')
         target = self.settings.target
+        defaults = {'natural_frequency_hz': [4.0], 'damping_ratio': [0.5],
+                    'desired_inertia': [0.5, 0.5, 0.1]}
+        ignored = [n for n in self.settings.unused(self.settings.values)
+                   if self.settings.values[n] != defaults[n]]
+        if ignored:
+            self.get_logger().warn(f'{", ".join(ignored)} given but not used: the gain matrices '
+                                   f'are given (see stiffness_matrix, inertia_matrix)')
         self.input_timeout = self.settings.values['input_timeout']
         self.controller = ctl.ImpedanceController(
             self.params, target, force_lag_compensation=lag_on,

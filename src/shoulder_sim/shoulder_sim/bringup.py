@@ -225,6 +225,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
     }
     controller = {
+        'control_rate_hz': float(args.rate),      # the gain bounds depend on the sample time
         'natural_frequency_hz': float(scenario.natural_frequency_hz),
         'damping_ratio': float(scenario.damping_ratio),
         'desired_inertia': [float(x) for x in scenario.desired_inertia],
@@ -359,6 +360,32 @@ class Monitor:
         self.heartbeat: HeartbeatMonitor | None = None
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.on_diag,
                                       ri.DIAGNOSTICS_QOS)
+        from diagnostic_msgs.msg import DiagnosticStatus
+        self.verdicts: dict[str, dict] = {}        # reference id -> the controller's verdict
+        self.node.create_subscription(DiagnosticStatus, contract.REFERENCE_STATUS,
+                                      self.on_verdict,
+                                      ri.qos_profile(contract.REFERENCE_STATUS_QOS))
+
+    def on_verdict(self, st):
+        values = {kv.key: kv.value for kv in st.values}
+        self.verdicts[values.get('id', '')] = values | {'_message': st.message}
+
+    def wait_verdict(self, ref_id: str, timeout: float, final: bool, check=lambda: None) -> dict:
+        """The controller's verdict on reference `ref_id` (final: not 'pending'); raises
+        BringupError when it refused it or gave none in time."""
+        deadline = time.monotonic() + timeout
+        while True:
+            v = self.verdicts.get(ref_id)
+            if v is not None and v.get('verdict') == 'refused':
+                raise BringupError(f"the controller refused the scenario's reference: "
+                                   f'{v["_message"]}')
+            if v is not None and (not final or v.get('verdict') == 'accepted'):
+                return v
+            check()
+            if time.monotonic() > deadline:
+                raise BringupError(f'the controller gave no verdict on the reference within '
+                                   f'{timeout:g} s (on {contract.resolve(contract.REFERENCE_STATUS, self.namespace)})')
+            self.spin_for(0.05)
 
     def on_diag(self, msg):
         now = time.monotonic()
@@ -408,10 +435,14 @@ class Monitor:
                 out.append(f'{name}: {ns_}/{subs} subscribers')
         return out
 
-    def send_reference(self, scenario):
+    def send_reference(self, scenario) -> str:
+        """Publish the scenario's reference; returns its id (header.frame_id), which the
+        controller's verdict on reference_status carries."""
         from builtin_interfaces.msg import Duration
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         msg = JointTrajectory()
+        ref_id = f'bringup-{os.getpid()}-{time.monotonic_ns()}'
+        msg.header.frame_id = ref_id
         msg.joint_names = list(contract.JOINT_NAMES)
         for w in scenario.waypoints:
             p = JointTrajectoryPoint()
@@ -420,6 +451,7 @@ class Monitor:
             p.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
             msg.points.append(p)
         self.pub_ref.publish(msg)
+        return ref_id
 
     def start_simulation(self, timeout: float) -> str:
         from std_srvs.srv import Trigger
@@ -570,19 +602,21 @@ def run(argv=None) -> int:
                   f'reference on {contract.resolve(contract.REFERENCE, args.namespace)} '
                   '(e.g. send_trajectory)', flush=True)
         else:
-            monitor.send_reference(scenario)
-            # wait until the controller says it has the reference
-            deadline = time.monotonic() + 10.0
-            while 'reference' not in monitor.diag.get(ctl, {}).get('_message', ''):
+            ref_id = monitor.send_reference(scenario)
+
+            def check():
                 if stop_requested:
                     raise KeyboardInterrupt
                 check_children(monitor, children, args.namespace)
-                if time.monotonic() > deadline:
-                    raise BringupError('the controller did not acknowledge the reference')
-                monitor.spin_for(0.05)
-            print(f'bringup: controller: {monitor.diag[ctl]["_message"]}', flush=True)
+            # a reference sent before the first sample is 'pending' until that sample
+            verdict = monitor.wait_verdict(ref_id, 10.0, final=args.no_plant, check=check)
+            print(f'bringup: controller: {verdict.get("verdict")}: {verdict["_message"]}',
+                  flush=True)
         if not args.no_plant:
             print(f'bringup: {monitor.start_simulation(10.0)}', flush=True)
+            verdict = monitor.wait_verdict(ref_id, 10.0, final=True, check=check)
+            print(f'bringup: controller: {verdict.get("verdict")}: {verdict["_message"]}',
+                  flush=True)
         code = supervise(monitor, children, args, stop_requested, out, scenario, env, t_wall0)
     except BringupError as exc:
         print(f'bringup: ERROR: {exc}', file=sys.stderr, flush=True)

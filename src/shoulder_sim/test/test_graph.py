@@ -143,7 +143,7 @@ def test_bringup_names_a_dead_child(procs, tmp_path):
     p.wait(timeout=90)
     log = procs.log('bringup')
     assert p.returncode == 1, log
-    assert 'impedance_controller' in log and 'exited' in log, log
+    assert 'impedance_controller died (exit code' in log, log
     # and nothing it started is left running
     out = subprocess.run(['pgrep', '-f', f'{tmp_path}/o/params.yaml'], capture_output=True, text=True)
     assert out.stdout.strip() == '', out.stdout

@@ -84,3 +84,26 @@ workspace:
     value: [-30.0, 30.0]
     unit: deg
     source: "seed (section II, angles within -pi/6..pi/6)"
+
+plausibility:                # bounds of the input plausibility checks (shoulder_kinematics.plausibility)
+  noise_sigmas:              # how many noise sigmas a sample may deviate before it is implausible
+    value: 5.0
+    unit: '1'
+    source: >-
+      derivation: the FK residual of 10 um Gaussian LVDT noise is |N(0, sigma^2)| / 2 (four
+      lengths, three unknowns, one redundant direction; see plausibility.py); 5 sigma rejects a
+      clean sample with probability 5.7e-7 (once per half hour at 1 kHz, and a single rejected
+      sample only skips one command)
+  estimation_limits:         # [min, max] of each angle the estimator still reports (beyond: impossible)
+    value: [-60.0, 60.0]
+    unit: deg
+    source: >-
+      derivation: the closed-form FK needs cos(theta_x) cos(theta_y) > 0 (|angles| < 90 deg);
+      within +-60 deg (twice the workspace) dl/domega stays well conditioned (test_params checks
+      the inverse condition number over the box); the stroke itself allows more
+  torque_margin:             # factor on the actuators' torque capacity for external torques
+    value: 1.5
+    unit: '1'
+    source: >-
+      assumption: an external torque the actuators cannot resist (capacity times this margin)
+      is not a plausible measurement: the platform would already have left the workspace

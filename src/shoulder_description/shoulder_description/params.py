@@ -43,6 +43,9 @@ _FIELDS: dict[str, tuple[tuple[str, ...], str]] = {
     'sensors.length_noise_rms': (('m',), 'nonneg'),
     'sensors.force_noise_rms': (('N',), 'nonneg'),
     'workspace.angle_limits': (('deg', 'rad'), 'angle_range'),
+    'plausibility.noise_sigmas': (('1',), 'pos'),
+    'plausibility.estimation_limits': (('deg', 'rad'), 'angle_range'),
+    'plausibility.torque_margin': (('1',), 'pos'),
 }
 
 
@@ -71,6 +74,9 @@ class ShoulderParameters:
     length_noise_rms: float            # [m]
     force_noise_rms: float             # [N]
     angle_limits: tuple[float, float]  # [rad], same for theta_x, theta_y, theta_z
+    noise_sigmas: float                # plausibility: allowed deviation in noise sigmas
+    estimation_limits: tuple[float, float]  # [rad] angles the estimator still reports
+    torque_margin: float               # plausibility: factor on the actuators' torque capacity
     source_file: str = ''
     sources: Mapping[str, str] = field(default_factory=dict)
 
@@ -204,6 +210,10 @@ def parameters_from_dict(tree: Mapping[str, Any], source_file: str = '<dict>') -
     lo, hi = values['angle_limits']
     if lo >= 0.0 or hi <= 0.0 or max(-lo, hi) >= math.pi / 2:
         raise ParameterError('workspace.angle_limits: must contain 0 and stay within +-90 deg')
+    elo, ehi = values['estimation_limits']
+    if elo > lo or ehi < hi or max(-elo, ehi) >= math.pi / 2:
+        raise ParameterError('plausibility.estimation_limits: must contain the workspace '
+                             '(angle_limits) and stay within +-90 deg (the FK branch)')
     return ShoulderParameters(source_file=source_file, sources=MappingProxyType(sources), **values)
 
 

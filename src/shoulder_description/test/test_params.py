@@ -90,7 +90,12 @@ def test_default_file_loads(params, default_tree):
     # every field's source is kept, keyed by its dotted name
     assert params.sources['body.mass'] == b['mass']['source']
     assert params.sources['workspace.angle_limits'] == lim['source']
-    assert len(params.sources) == 15
+    assert len(params.sources) == 18
+    pl = default_tree['plausibility']
+    assert params.noise_sigmas == pl['noise_sigmas']['value']
+    assert params.torque_margin == pl['torque_margin']['value']
+    assert params.estimation_limits == pytest.approx(
+        tuple(math.radians(v) for v in pl['estimation_limits']['value']))
 
 
 def test_seed_workspace_is_plus_minus_30_degrees(params):
@@ -419,3 +424,26 @@ def test_users_file_with_an_error_is_reported_with_the_field(tmp_path, tree):
     f.write_text(yaml.safe_dump(tree), encoding='utf-8')
     with pytest.raises(ParameterError, match=r'actuators\.length_limits: unit'):
         load_parameters(f)
+
+
+# ----------------------------------------------------------------------------- plausibility
+def test_estimation_limits_must_contain_the_workspace(tree):
+    _set(tree, 'plausibility.estimation_limits', [-20.0, 60.0])
+    _raises(tree, 'plausibility.estimation_limits', 'workspace')
+
+
+def test_estimation_limits_within_the_fk_branch(tree):
+    _set(tree, 'plausibility.estimation_limits', [-95.0, 95.0])
+    _raises(tree, 'plausibility.estimation_limits', '90 deg')
+
+
+def test_estimation_box_is_well_conditioned(params):
+    """The YAML's derivation: dl/domega well conditioned over the whole estimation box (the
+    FK and the Jacobian-based velocity are valid there). At the workspace centre the inverse
+    condition number is about 0.05; the bound asks for a third of it at the worst corner."""
+    from shoulder_kinematics.kinematics import ShoulderKinematics
+    kin = ShoulderKinematics(params)
+    lo, hi = params.estimation_limits
+    g = np.linspace(lo, hi, 7)
+    worst = min(kin.conditioning((a, b, c)) for a in g for b in g for c in g)
+    assert worst > kin.conditioning((0.0, 0.0, 0.0)) / 3.0

@@ -24,6 +24,13 @@ of it, with the fallbacks for a missing input:
   forces are commanded), flagged and counted `forces_missing`.
 Which inputs are required (waited for) is a set given to the loop (`required_inputs`); an
 input that is not required is not used.
+
+Input checks (shoulder_impedance.input_checks): an input of sample k found implausible is
+fed to the loop as `Implausible`; the sample is then skipped (not computed, not commanded,
+counted `skipped_implausible`), no fallback. A clock jump restarts the timing
+(ControlLoop.restart_timing: new matching, the reference dropped, hold of the first
+orientation of the new time line). The workspace edge (`ImpedanceController.edge`, a
+WorkspaceEdge or None) limits the desired orientation and ramps the compliance to tau_e.
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensation
+from shoulder_impedance.input_checks import Implausible, WorkspaceEdge
 from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
 from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
 from shoulder_impedance.sync import ExactTimeSync
@@ -120,6 +128,9 @@ class StepResult:
     holding: bool             # no reference yet: holding the first orientation
     lag_compensated: bool     # the force-lag compensation was applied
     inputs: str = 'complete'  # how the inputs were matched (ControlLoop: sync reason)
+    edge_zone: str = 'inside'     # WorkspaceEdge.zone: 'inside' | 'margin' | 'outside'
+    edge_axes: tuple = ()         # the axes in the margin or outside
+    reference_limited: bool = False   # the desired orientation was clipped to the workspace
 
 
 class ImpedanceController:
@@ -137,6 +148,8 @@ class ImpedanceController:
         self.lag_compensation = bool(force_lag_compensation)
         self.lag = ForceLagCompensation(params.force_time_constant, params.force_limits)
         self.residual = ResidualMonitor(target, residual_filter_hz)
+        self._residual_filter_hz = residual_filter_hz
+        self.edge: WorkspaceEdge | None = None
         self.trajectory: CubicTrajectory | None = None
         self.hold: np.ndarray | None = None
         self.last_stamp_ns: int | None = None
@@ -193,6 +206,14 @@ class ImpedanceController:
         out, self.events = self.events, []
         return out
 
+    def restart_timing(self):
+        """A clock jump: forget the time line (the next sample is a first one: hold of its
+        orientation; the active reference, timed on the old line, is dropped)."""
+        self.last_stamp_ns, self._last_t = None, None
+        self.trajectory = None
+        self._pending_reference = None
+        self.residual = ResidualMonitor(self.target, self._residual_filter_hz)
+
     # ------------------------------------------------------------------ the control step
     def step(self, stamp_ns: int, theta, theta_dot, tau_base, measured_forces, *,
              torque_missing: bool = False, inputs: str = 'complete') -> StepResult:
@@ -223,7 +244,15 @@ class ImpedanceController:
             th_d, th_d_dot, th_d_ddot = ref.position, ref.velocity, ref.acceleration
         tau_b = np.zeros(3) if tau_base is None else np.asarray(tau_base, float)
         tau_e = generalized_from_base_torque(theta, tau_b)         # tau_e = E^T tau_base
-        out = self.law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e)  # eqs. 18-20
+        compliance, zone, axes, limited = None, 'inside', (), False
+        if self.edge is not None:
+            th_d, th_d_dot, th_d_ddot, clipped = self.edge.limit_reference(th_d, th_d_dot,
+                                                                           th_d_ddot)
+            limited = bool(clipped.any())
+            compliance = self.edge.compliance(theta)
+            zone, axes = self.edge.zone(theta)
+        out = self.law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e,
+                               compliance)                       # eqs. 18-20
         forces, saturated = out.forces, out.saturated
         dt = t - self._last_t if self._last_t is not None else 0.0
         forces_missing = False
@@ -248,7 +277,8 @@ class ImpedanceController:
                           residual=residual, tau_e=tau_e, theta_d=np.asarray(th_d, float),
                           saturated=bool(saturated), torque_missing=bool(torque_missing),
                           forces_missing=forces_missing, holding=holding,
-                          lag_compensated=compensated, inputs=inputs)
+                          lag_compensated=compensated, inputs=inputs, edge_zone=zone,
+                          edge_axes=tuple(axes), reference_limited=limited)
 
 
 def required_inputs(*, torque: bool = True, forces: bool = True) -> frozenset:
@@ -273,17 +303,36 @@ class ControlLoop:
                              f'{[STATE, TORQUE, FORCES]}, got {sorted(required)}')
         self.controller = controller
         self.required = required
+        self._sync_args = (timeout, max_pending)
         self.sync = ExactTimeSync(STATE, required, timeout, max_pending=max_pending)
+        self.skipped_implausible = 0
+        self.restarts = 0
 
     def add(self, stream: str, stamp_ns: int, value, now: float) -> list[StepResult]:
         """One message (now: steady-clock seconds); raises sync.SyncError for a state whose
         stamp does not increase."""
         if stream not in self.required:
             return []
-        return [self._step(r) for r in self.sync.add(stream, stamp_ns, value, now)]
+        return self._steps(self.sync.add(stream, stamp_ns, value, now))
 
     def poll(self, now: float) -> list[StepResult]:
-        return [self._step(r) for r in self.sync.poll(now)]
+        return self._steps(self.sync.poll(now))
+
+    def _steps(self, released) -> list[StepResult]:
+        out = []
+        for r in released:
+            if any(isinstance(v, Implausible) for v in r.values.values()):
+                self.skipped_implausible += 1      # not computed, not commanded
+                continue
+            out.append(self._step(r))
+        return out
+
+    def restart_timing(self):
+        """A clock jump (input_checks): new matching, the controller's timing restarted."""
+        timeout, max_pending = self._sync_args
+        self.sync = ExactTimeSync(STATE, self.required, timeout, max_pending=max_pending)
+        self.controller.restart_timing()
+        self.restarts += 1
 
     def _step(self, r) -> StepResult:
         theta, theta_dot = r.values[STATE]
@@ -299,6 +348,8 @@ class ControlLoop:
         out = dict(self.controller.counts)
         out.update({f'inputs_{k}': v for k, v in self.sync.counts.items()})
         out['inputs_pending'] = self.sync.pending
+        out['skipped_implausible'] = self.skipped_implausible
+        out['timing_restarts'] = self.restarts
         return out
 
 

@@ -8,6 +8,17 @@ that topic shows it was lost; it is then computed with the documented fallback (
 newest older one, counted as torque_missing; forces: no compensation, counted as
 forces_missing), a throttled warning and a WARN on /diagnostics. For each computed sample it
 publishes actuator_commands, impedance_error and impedance_residual stamped with the sample.
+
+Input checks (shoulder_impedance.input_checks, bounds from the description): a rejected input
+(malformed, implausible, bad stamp) is counted and logged; its sample is not commanded (an
+implausible state is not used at all; an implausible torque or forces message skips its
+sample). The controller never acts on implausible input: `max_rejected_run` consecutive
+rejections raise ERROR, and with no commands the hardware side goes to its safe state on its
+command timeout. A clock jump (jump_samples consistent stamps on a new time line) restarts the
+control timing (WARN). The workspace edge: WARN within workspace_margin of it, the reference
+limited to the workspace minus the margin, the compliance ramped to 0 at the edge, ERROR
+beyond it. Saturation: WARN with the count and the actuators, ERROR when more than
+saturation_error_fraction of the last second's samples saturated.
 """
 from __future__ import annotations
 
@@ -25,6 +36,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from shoulder_impedance import controller as ctl
 from shoulder_impedance.gains import GainError
+from shoulder_impedance.input_checks import (Implausible, ImplausibleError, InputChecks,
+                                             SaturationMonitor, StampError, WorkspaceEdge)
 from shoulder_impedance.sync import SyncError
 from shoulder_impedance.trajectory import TrajectoryError
 from shoulder_kinematics import contract
@@ -64,6 +77,23 @@ class ImpedanceControllerNode(Node):
             '(external_torque, actuator_states) before it is computed with the fallback '
             '(checked every input_timeout / 2, at least every 0.5 s); 0: never wait',
             float_range_=(0.0, 60.0))
+        ahead = d(self, 'max_ahead_periods', 100.0,
+                  'an input stamped more than this many sample periods after the last accepted '
+                  'one of its topic is rejected (and does not become the reference)',
+                  float_range_=(2.0, 1e9))
+        jump = d(self, 'jump_samples', 5,
+                 'this many consecutive rejected stamps on one new time line are a clock jump: '
+                 'the control timing restarts (WARN)', int_range_=(2, 100000))
+        run = d(self, 'max_rejected_run', 20,
+                'this many consecutive rejected inputs without a commanded sample raise ERROR',
+                int_range_=(1, 1000000))
+        margin = d(self, 'workspace_margin', 0.05,
+                   'warning zone at the workspace edge [rad]: WARN inside it, the reference is '
+                   'limited to the workspace minus it, the compliance to tau_e ramps to 0 at '
+                   'the edge', float_range_=(0.0, 0.5))
+        self.sat_fraction = d(self, 'saturation_error_fraction', 0.1,
+                              'ERROR when more than this fraction of the samples of the last '
+                              'second saturated at the force limits', float_range_=(0.001, 1.0))
         self.params = ri.load_description(params_file)
         try:
             target = ctl.target_from_parameters(wn_hz, zeta, m_d, m_full, b_full, k_full)
@@ -72,6 +102,18 @@ class ImpedanceControllerNode(Node):
         self.controller = ctl.ImpedanceController(self.params, target,
                                                   force_lag_compensation=lag_on,
                                                   residual_filter_hz=residual_cutoff)
+        try:
+            self.controller.edge = WorkspaceEdge(self.params.angle_limits, margin)
+        except ValueError as exc:
+            raise ri.fatal(self, f'workspace_margin: {exc}')
+        self.checks = InputChecks(self.params, max_ahead_periods=ahead, jump_samples=jump,
+                                  max_rejected_run=run)
+        self.saturation = SaturationMonitor(self.params.force_limits, 1.0, self.sat_fraction)
+        self.input_counts = {'implausible': 0, 'bad_stamp': 0, 'clock_jumps': 0,
+                             'edge_margin_samples': 0, 'edge_outside_samples': 0}
+        self.run_error = ''
+        self.edge_error = ''
+        self.edge_zone = 'inside'
         self.required = ctl.required_inputs(torque=True, forces=lag_on)
         self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
         self.gains = ctl.gains_json(target)
@@ -104,10 +146,34 @@ class ImpedanceControllerNode(Node):
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
 
     # ------------------------------------------------------------------ inputs
-    def _reject(self, key: str, why: str):
+    def _reject(self, key: str, why: str, kind: str = ''):
         self.rejected[key] += 1
+        if kind:
+            self.input_counts[kind] += 1
         self.last_error = why
         self.get_logger().warn(why, throttle_duration_sec=1.0)
+        if self.checks.run.bad():
+            self.run_error = (f'{self.checks.run.limit} consecutive inputs rejected without a '
+                              f'commanded sample, last: {why}; not commanding (the hardware '
+                              f'goes to its safe state on its command timeout)')
+            self.get_logger().error(self.run_error)
+            self.publish_diagnostics()
+
+    def _checked(self, key: str, topic: str, check, *args):
+        """The verdict of an input check, or None (rejected, logged)."""
+        try:
+            return check(*args)
+        except StampError as exc:
+            self._reject(key, f'{topic} rejected (stamp): {exc}', 'bad_stamp')
+        except ImplausibleError as exc:
+            self._reject(key, f'{topic} rejected (implausible): {exc}', 'implausible')
+            return Implausible(str(exc))
+        return None
+
+    def _jump(self, topic: str, stamp):
+        self.input_counts['clock_jumps'] += 1
+        self.get_logger().warn(f'clock jump on {topic}: its stamps moved to '
+                               f'{contract.stamp_to_sec(stamp):.6f} s')
 
     def _feed(self, stream: str, stamp, value):
         try:
@@ -126,6 +192,15 @@ class ImpedanceControllerNode(Node):
         except contract.MessageError as exc:
             self._reject('rejected_states', f'platform_state rejected: {exc}')
             return
+        v = self._checked('rejected_states', 'platform_state', self.checks.check_state,
+                          contract.stamp_to_ns(msg.header.stamp), theta, theta_dot)
+        if v is None or isinstance(v, Implausible):
+            return                               # an implausible state is not used at all
+        if v == 'jump':
+            self._jump('platform_state', msg.header.stamp)
+            self.loop.restart_timing()
+            self.get_logger().warn('control timing restarted: reference dropped, holding the '
+                                   'current orientation')
         self._feed(ctl.STATE, msg.header.stamp, (theta, theta_dot))
 
     def on_torque(self, msg: WrenchStamped):
@@ -134,7 +209,13 @@ class ImpedanceControllerNode(Node):
         if not all(map(math.isfinite, v)):
             self._reject('rejected_torques', f'external_torque rejected: non-finite {v}')
             return
-        self._feed(ctl.TORQUE, msg.header.stamp, v)
+        ok = self._checked('rejected_torques', 'external_torque', self.checks.check_torque,
+                           contract.stamp_to_ns(msg.header.stamp), v)
+        if ok is None:
+            return
+        if ok == 'jump':
+            self._jump('external_torque', msg.header.stamp)
+        self._feed(ctl.TORQUE, msg.header.stamp, ok if isinstance(ok, Implausible) else v)
 
     def on_actuators(self, msg: JointState):
         try:
@@ -143,7 +224,15 @@ class ImpedanceControllerNode(Node):
         except contract.MessageError as exc:
             self._reject('rejected_actuator_states', f'actuator_states rejected: {exc}')
             return
-        self._feed(ctl.FORCES, msg.header.stamp, f)
+        if ctl.FORCES not in self.required:
+            return                                   # forces not used: not checked either
+        ok = self._checked('rejected_actuator_states', 'actuator_states', self.checks.check_forces,
+                           contract.stamp_to_ns(msg.header.stamp), f)
+        if ok is None:
+            return
+        if ok == 'jump':
+            self._jump('actuator_states', msg.header.stamp)
+        self._feed(ctl.FORCES, msg.header.stamp, ok if isinstance(ok, Implausible) else f)
 
     def on_poll(self):
         self._publish(self.loop.poll(time.monotonic()))
@@ -182,6 +271,9 @@ class ImpedanceControllerNode(Node):
             cmd.name = list(contract.ACTUATOR_NAMES)
             cmd.effort = [float(f) for f in r.forces]
             self.pub_cmd.publish(cmd)
+            self.checks.commanded(r.stamp_ns, r.forces)
+            self.checks.run.good()
+            self._watch(r)
             for pub, v in ((self.pub_err, r.error), (self.pub_res, r.residual)):
                 m = Vector3Stamped()
                 m.header.stamp = stamp
@@ -191,12 +283,66 @@ class ImpedanceControllerNode(Node):
         if results:
             self._log_events()       # a pending reference installed at the first sample
 
+    def _watch(self, r):
+        """Saturation and workspace edge of one computed sample: logs, latched errors."""
+        acts = self.saturation.add(r.stamp_ns * 1e-9, r.forces, r.saturated)
+        if acts:
+            names = ['distribution' if i < 0 else contract.ACTUATOR_NAMES[i] for i in acts]
+            n = sum(1 for _, a in self.saturation._samples if a)
+            text = (f'commands saturated at the force limits on {", ".join(names)}: {n} of the '
+                    f'last {len(self.saturation._samples)} samples (1 s), '
+                    f'{self.saturation.count} in all')
+            if self.saturation.persistent():
+                self.get_logger().error(text + f' (> {self.sat_fraction:.0%}: persistent)',
+                                        throttle_duration_sec=1.0)
+            else:
+                self.get_logger().warn(text, throttle_duration_sec=1.0)
+        zone = r.edge_zone
+        axes = [contract.JOINT_NAMES[i] for i in r.edge_axes]
+        if zone == 'outside':
+            self.input_counts['edge_outside_samples'] += 1
+            self.edge_error = (f'platform outside the workspace on {", ".join(axes)} at '
+                               f'{r.stamp_ns * 1e-9:.3f} s: holding the limited reference, '
+                               f'no compliance on that axis')
+            self.get_logger().error(self.edge_error, throttle_duration_sec=1.0)
+        elif zone == 'margin':
+            self.input_counts['edge_margin_samples'] += 1
+            self.get_logger().warn(f'platform within the workspace margin on {", ".join(axes)}: '
+                                   f'reference limited, compliance reduced',
+                                   throttle_duration_sec=1.0)
+        self.edge_zone = zone
+
     def publish_diagnostics(self, message: str = ''):
         counts = self.loop.counts()
         bad = sum(self.rejected.values()) + counts['references_refused']
         fallback = counts['torque_missing'] + counts['forces_missing']
         level = DiagnosticStatus.WARN if bad or fallback else DiagnosticStatus.OK
-        values = {**counts, **self.rejected}
+        sat_now = sum(1 for _, a in self.saturation._samples if a)
+        errors = [t for t in (self.run_error, self.edge_error) if t]
+        if self.saturation.persistent():
+            errors.append(f'saturation persists: {self.saturation.fraction():.0%} of the last '
+                          f'second\'s samples (limit {self.sat_fraction:.0%})')
+        warn = ''
+        if sat_now:
+            warn = f'{sat_now} saturated samples in the last second (actuators ' \
+                   f'{self.saturation.per_actuator} in all)'
+        if self.edge_zone == 'margin':
+            warn = 'platform within the workspace margin'
+        if errors:
+            level = DiagnosticStatus.ERROR
+        elif warn:
+            level = DiagnosticStatus.WARN
+        text = message or (errors[0] if errors else self.last_error if bad or fallback
+                           else warn or 'ok')
+        # a latched error is reported once after its cause has ended
+        if self.run_error and not self.checks.run.in_error:
+            self.run_error = ''
+        if self.edge_error and self.edge_zone != 'outside':
+            self.edge_error = ''
+        values = {**counts, **self.rejected, **self.input_counts,
+                  'rejected_run': self.checks.run.run, 'edge_zone': self.edge_zone,
+                  'saturated_last_second': sat_now,
+                  'saturated_per_actuator': ','.join(map(str, self.saturation.per_actuator))}
         last = self.controller.last_stamp_ns
         values.update({'reference_active': self.controller.reference_active,
                        'last_stamp': ctl.stamp_seconds(last) if last is not None else None,
@@ -209,7 +355,7 @@ class ImpedanceControllerNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
             f'{self.get_namespace().rstrip("/")}/impedance_controller', level,
-            message or (self.last_error if bad or fallback else 'ok'), values)]
+            text, values)]
         self.pub_diag.publish(arr)
 
 

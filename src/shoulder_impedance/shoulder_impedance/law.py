@@ -49,8 +49,11 @@ class ImpedanceLaw:
         self.distribution = distribution or ForceDistribution(
             dynamics.kinematics, dynamics.params.force_limits)
 
-    def torque(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e):
-        """(tau, e, e_dot) from eqs. 18-20."""
+    def torque(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
+               compliance=None):
+        """(tau, e, e_dot) from eqs. 18-20. compliance: per-axis factor c_i on eq. 20's
+        -tau_e term (None: 1, the paper's law; shoulder_impedance.input_checks.WorkspaceEdge
+        lowers it near the workspace edge)."""
         theta = np.asarray(theta, float)
         theta_dot = np.asarray(theta_dot, float)
         tau_e = np.asarray(tau_e, float)
@@ -59,12 +62,16 @@ class ImpedanceLaw:
         m, v, g = self.dynamics.model(theta, theta_dot)
         t = self.target
         u = m @ (t.inertia_inv @ (t.inertia @ np.asarray(theta_d_ddot, float)
-                                  + t.damping @ e_dot + t.stiffness @ e - tau_e))  # eq. 20
+                                  + t.damping @ e_dot + t.stiffness @ e
+                                  - (tau_e if compliance is None
+                                     else np.asarray(compliance, float) * tau_e)))  # eq. 20
         tau = u + v + g + tau_e                                              # eq. 19
         return tau, e, e_dot
 
-    def compute(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e) -> ControlOutput:
-        tau, e, e_dot = self.torque(theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e)
+    def compute(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
+                compliance=None) -> ControlOutput:
+        tau, e, e_dot = self.torque(theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
+                                    compliance)
         dist: Distribution = self.distribution.distribute(theta, tau)
         return ControlOutput(tau=tau, forces=dist.forces, saturated=dist.saturated,
                              error=e, error_rate=e_dot)

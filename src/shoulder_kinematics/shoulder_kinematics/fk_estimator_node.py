@@ -1,7 +1,15 @@
 """fk_estimator: actuator lengths -> platform orientation and velocity (thin ROS adapter).
 
 Subscribes actuator_states (LVDT lengths), publishes platform_state and platform_pose for every
-valid sample, stamped with the sample's stamp. The math is shoulder_kinematics.estimator.
+valid sample, stamped with the sample's stamp. The math is shoulder_kinematics.estimator
+(PlausibleEstimator), the checks shoulder_kinematics.plausibility.
+
+A rejected sample (malformed, implausible, bad stamp) is not published, counted and logged
+(WARN, throttled). `max_rejected_run` consecutive rejections are an ERROR (log and
+/diagnostics): with no platform_state the controller commands nothing and the hardware side
+goes to its safe state on its command timeout. A detected clock jump re-initialises the
+velocity filter (WARN). Orientations beyond the workspace angle_limits (up to the
+description's estimation_limits) are still published and flagged (`outside_workspace`).
 """
 from __future__ import annotations
 
@@ -14,8 +22,9 @@ from sensor_msgs.msg import JointState
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
-from shoulder_kinematics.estimator import EstimatorError, StateEstimator
-from shoulder_kinematics.kinematics import KinematicsError, ShoulderKinematics
+from shoulder_kinematics.estimator import EstimatorError, PlausibleEstimator
+from shoulder_kinematics.kinematics import KinematicsError
+from shoulder_kinematics.plausibility import ImplausibleError, RunMonitor, StampError
 from shoulder_kinematics.rotation import quaternion_from_angles
 
 
@@ -27,13 +36,25 @@ class FkEstimatorNode(Node):
         cutoff = ri.declare(self, 'velocity_cutoff_hz', 250.0,
                             'first-order low-pass cutoff on the velocity estimate [Hz]; 0: off',
                             float_range_=(0.0, 5000.0))
-        max_res = ri.declare(self, 'max_residual', 1e-3,
-                             'largest RMS length mismatch [m] accepted from FK; above it the '
-                             'sample is rejected as inconsistent', float_range_=(1e-9, 0.1))
+        ahead = ri.declare(self, 'max_ahead_periods', 100.0,
+                           'a stamp more than this many sample periods after the last accepted '
+                           'one is rejected (and does not become the reference)',
+                           float_range_=(2.0, 1e9))
+        jump = ri.declare(self, 'jump_samples', 5,
+                          'this many consecutive rejected stamps on one new time line are a '
+                          'clock jump: the estimator restarts there (WARN)', int_range_=(2, 100000))
+        run = ri.declare(self, 'max_rejected_run', 20,
+                         'this many consecutive rejected samples raise ERROR',
+                         int_range_=(1, 1000000))
         self.publish_pose = ri.declare(self, 'publish_pose', True, 'publish platform_pose')
         self.params = ri.load_description(params_file)
-        self.kin = ShoulderKinematics(self.params, max_residual=max_res)
-        self.estimator = StateEstimator(self.kin, cutoff)
+        self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
+                                            jump_samples=jump)
+        self.run = RunMonitor(run)
+        self.error_latched = ''
+        self.counts = {'implausible': 0, 'bad_stamp': 0, 'malformed': 0, 'clock_jumps': 0,
+                       'outside_workspace': 0}
+        b = self.estimator.checks.bounds
         self.pub_state = self.create_publisher(JointState, contract.PLATFORM_STATE, ri.PUBLISH_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, contract.PLATFORM_POSE, ri.PUBLISH_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
@@ -44,27 +65,55 @@ class FkEstimatorNode(Node):
         self.last_residual = 0.0
         self.max_residual_seen = 0.0
         self.last_stamp = None
+        self.outside = False
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'fk_estimator: {self.resolve_topic_name(contract.ACTUATOR_STATES)} -> '
             f'{self.resolve_topic_name(contract.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '
-            f'parameters {self.params.source_file}')
+            f'parameters {self.params.source_file}; plausible: lengths '
+            f'[{b.length_range[0]:.5g}, {b.length_range[1]:.5g}] m, FK residual <= '
+            f'{b.max_residual:.3g} m, |rate| <= {[round(float(v), 1) for v in b.max_velocity]} '
+            f'rad/s, angles within [{b.estimation_limits[0]:.4g}, {b.estimation_limits[1]:.4g}] rad')
 
-    def reject(self, why: str):
+    def reject(self, why: str, kind: str):
         self.rejected += 1
+        self.counts[kind] += 1
         self.last_error = why
-        self.get_logger().warn(f'rejected actuator_states sample: {why}',
+        self.get_logger().warn(f'rejected actuator_states sample ({kind}): {why}',
                                throttle_duration_sec=1.0)
+        if self.run.bad():
+            self.error_latched = (f'{self.run.limit} consecutive actuator_states samples '
+                                  f'rejected, last: {why}; platform_state not published')
+            self.get_logger().error(self.error_latched)
+            self.publish_diagnostics()
 
     def on_sample(self, msg: JointState):
         try:
             lengths = contract.ordered_values(msg.name, msg.position, contract.ACTUATOR_NAMES,
                                         'actuator_states.position')
-            t = contract.stamp_to_sec(msg.header.stamp)
-            est = self.estimator.update(t, lengths)
-        except (contract.MessageError, KinematicsError, EstimatorError) as exc:
-            self.reject(str(exc))
+            est = self.estimator.update(contract.stamp_to_ns(msg.header.stamp), lengths)
+        except contract.MessageError as exc:
+            self.reject(str(exc), 'malformed')
             return
+        except StampError as exc:
+            self.reject(str(exc), 'bad_stamp')
+            return
+        except (KinematicsError, ImplausibleError, EstimatorError) as exc:
+            self.reject(str(exc), 'implausible')
+            return
+        t = contract.stamp_to_sec(msg.header.stamp)
+        self.run.good()
+        if est.jump:
+            self.counts['clock_jumps'] += 1
+            self.get_logger().warn(
+                f'clock jump: stamps moved from {self.estimator.guard.jump_from * 1e-9:.6f} s '
+                f'to {t:.6f} s; velocity filter re-initialised')
+        if est.outside_workspace:
+            self.counts['outside_workspace'] += 1
+            self.get_logger().warn(f'platform outside the workspace: theta '
+                                   f'{[round(float(x), 4) for x in est.theta]} rad (still '
+                                   f'estimated)', throttle_duration_sec=1.0)
+        self.outside = est.outside_workspace
         self.samples += 1
         self.last_residual = est.residual
         self.max_residual_seen = max(self.max_residual_seen, est.residual)
@@ -85,13 +134,26 @@ class FkEstimatorNode(Node):
             self.pub_pose.publish(pose)
 
     def publish_diagnostics(self):
-        level = DiagnosticStatus.OK if not self.rejected else DiagnosticStatus.WARN
+        """ERROR while a run of rejections lasts, and once for a run that ended since the last
+        publication; WARN for any rejection, clock jump or orientation outside the workspace."""
+        warn = self.rejected or self.counts['clock_jumps'] or self.counts['outside_workspace']
+        if self.error_latched:
+            level, text = DiagnosticStatus.ERROR, self.error_latched
+            if not self.run.in_error:
+                self.error_latched = ''
+        elif warn:
+            level = DiagnosticStatus.WARN
+            text = (f'{self.rejected} samples rejected: {self.last_error}' if self.rejected
+                    else f'{self.counts["outside_workspace"]} samples outside the workspace, '
+                         f'{self.counts["clock_jumps"]} clock jumps')
+        else:
+            level, text = DiagnosticStatus.OK, 'ok'
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
-            f'{self.get_namespace().rstrip("/")}/fk_estimator', level,
-            'ok' if not self.rejected else f'{self.rejected} samples rejected: {self.last_error}',
-            {'samples': self.samples, 'rejected': self.rejected,
+            f'{self.get_namespace().rstrip("/")}/fk_estimator', level, text,
+            {'samples': self.samples, 'rejected': self.rejected, **self.counts,
+             'rejected_run': self.run.run, 'outside_workspace_now': self.outside,
              'last_residual_m': f'{self.last_residual:.3e}',
              'max_residual_m': f'{self.max_residual_seen:.3e}',
              'last_stamp': self.last_stamp})]

@@ -1,0 +1,209 @@
+"""The controller's input checks, workspace edge and saturation monitor (ROS-free).
+
+The rule: the controller never acts on an implausible input. It does not command the sample
+(no actuator_commands message for it); a hardware side that gets no command goes to its safe
+state on its own command timeout (the driver's watchdog). A run of implausible inputs is an
+ERROR. The bounds are shoulder_kinematics.plausibility's, derived from the description.
+
+InputChecks, per input (each raises ImplausibleError or StampError with the reason):
+* every stream: a StampGuard (far-ahead or backward stamps rejected without becoming the
+  reference; `jump_samples` consistent ones are a clock jump: check_state returns 'jump' and
+  the caller restarts the control timing, ControlLoop.restart_timing);
+* platform_state: theta within the estimator's range (estimation_limits), each rate within
+  the velocity bound, and the implied acceleration between consecutive states (the rate
+  difference over the stamp difference) as a torque within what actuators plus a plausible
+  external torque produce (the estimator's rate is low-pass filtered: the raw-difference noise
+  bound is an upper bound for it);
+* external_torque (base frame): each component within the external-torque bound;
+* actuator_states forces: within the actuator range, and, where the commands answering the
+  previous samples are known, within the first-order force loop's answer to one of the last
+  three commands (up to two periods of command latency) from the previous measured forces.
+A single implausible input of sample k: sample k is skipped (not computed, not commanded, no
+fallback): an implausible torque or forces message still completes sample k's matching as
+`Implausible` so that the sample is released at once and dropped (ControlLoop).
+
+WorkspaceEdge (the edge is a fault the controller prevents):
+* the reference is limited to the workspace minus `margin` on each axis (position clipped,
+  its rate and acceleration zeroed on the clipped axis);
+* within `margin` of the edge the platform is in the warning zone (WARN with the axis); there
+  the compliance to the external torque is ramped from 1 (margin from the edge) to 0 (at the
+  edge): eq. 20's -tau_e term is scaled per axis by c_i, so the closed loop is
+  M_D e_ddot + B_D e_dot + K_D e = C tau_e (eq. 19 still cancels the measured tau_e). A
+  constant push settles where K_D e = c(theta) tau_e: inside the edge for any torque the
+  actuators can resist;
+* beyond the edge (outside angle_limits, still within the estimator's range): c = 0, the
+  law holds the limited reference (drives the platform back), ERROR.
+SaturationMonitor: WARN when commands hit the force limits (count, actuators), ERROR when
+more than `error_fraction` of the samples of the last `window` seconds saturated.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoulder_kinematics import contract
+from shoulder_kinematics.plausibility import (ImplausibleError, PlausibilityChecks, RunMonitor,
+                                              StampError, second_difference_sigma, StampGuard)
+
+__all__ = ['Implausible', 'InputChecks', 'WorkspaceEdge', 'SaturationMonitor',
+           'ImplausibleError', 'StampError']
+
+
+@dataclass(frozen=True)
+class Implausible:
+    """Stands in the matching for an input of sample k that failed its check."""
+    reason: str
+
+
+class InputChecks:
+    STREAMS = (contract.PLATFORM_STATE, contract.EXTERNAL_TORQUE, contract.ACTUATOR_STATES)
+
+    def __init__(self, params, *, max_ahead_periods: float = 100.0, jump_samples: int = 5,
+                 max_rejected_run: int = 20, checks: PlausibilityChecks | None = None):
+        self.params = params
+        self.checks = checks or PlausibilityChecks(params)
+        self.guards = {s: StampGuard(max_ahead_periods, jump_samples) for s in self.STREAMS}
+        self.run = RunMonitor(max_rejected_run)
+        self._state = None             # (stamp_ns, theta_dot) of the last accepted state
+        self._prev_dd = None           # dt of the last accepted state pair [s]
+        self._forces = None            # (stamp_ns, forces) last accepted measured forces
+        self._commands = deque(maxlen=3)   # (stamp_ns, forces) of the last commands
+
+    def restart(self):
+        self._state = None
+        self._prev_dd = None
+        self._forces = None
+        self._commands.clear()
+
+    def _stamp(self, stream, stamp_ns) -> str:
+        return self.guards[stream].check(stamp_ns)
+
+    def check_state(self, stamp_ns: int, theta, theta_dot) -> str:
+        """'ok' | 'first' | 'jump' (restart the timing), or raises; accepts on success."""
+        verdict = self._stamp(contract.PLATFORM_STATE, stamp_ns)
+        if verdict == 'jump':
+            self.restart()
+        c = self.checks
+        c.orientation(theta)
+        c.velocity(theta_dot)
+        theta_dot = np.asarray(theta_dot, float)
+        if self._state is not None:
+            s0, v0 = self._state
+            dt = (stamp_ns - s0) * 1e-9
+            dt0 = self._prev_dd if self._prev_dd is not None else dt
+            c.acceleration(theta, theta_dot, (theta_dot - v0) / dt,
+                           second_difference_sigma(self.params.length_noise_rms, dt, dt0))
+            self._prev_dd = dt
+        self.guards[contract.PLATFORM_STATE].accept(stamp_ns)
+        self._state = (int(stamp_ns), theta_dot)
+        return verdict
+
+    def check_torque(self, stamp_ns: int, tau_base) -> str:
+        verdict = self._stamp(contract.EXTERNAL_TORQUE, stamp_ns)
+        self.checks.base_torque(tau_base)
+        self.guards[contract.EXTERNAL_TORQUE].accept(stamp_ns)
+        return verdict
+
+    def check_forces(self, stamp_ns: int, forces) -> str:
+        verdict = self._stamp(contract.ACTUATOR_STATES, stamp_ns)
+        if verdict == 'jump':
+            self._forces = None
+            self._commands.clear()
+        self.checks.forces(forces)
+        f = np.asarray(forces, float)
+        prev = self._forces
+        cmds = [u for s, u in self._commands]
+        period = self.guards[contract.ACTUATOR_STATES].period_ns
+        if (prev is not None and self._commands and self._commands[-1][0] == prev[0]
+                and period is not None and stamp_ns - prev[0] <= 1.5 * period):
+            # the command answering the previous sample is known: check the loop's answer
+            lo, hi = np.min(cmds, axis=0), np.max(cmds, axis=0)
+            self.checks.force_prediction(f, prev[1], lo, hi, (stamp_ns - prev[0]) * 1e-9)
+        self.guards[contract.ACTUATOR_STATES].accept(stamp_ns)
+        self._forces = (int(stamp_ns), f)
+        return verdict
+
+    def commanded(self, stamp_ns: int, forces):
+        """The command sent for sample stamp_ns (for the force-loop prediction)."""
+        if self._commands and stamp_ns <= self._commands[-1][0]:
+            return
+        self._commands.append((int(stamp_ns), np.asarray(forces, float)))
+
+
+class WorkspaceEdge:
+    def __init__(self, angle_limits, margin: float):
+        lo, hi = angle_limits
+        if not 0.0 <= margin < 0.5 * (hi - lo):
+            raise ValueError(f'workspace margin must be within [0, {0.5 * (hi - lo):.4g}) rad, '
+                             f'got {margin}')
+        self.lo, self.hi, self.margin = float(lo), float(hi), float(margin)
+
+    def limit_reference(self, th_d, th_d_dot, th_d_ddot):
+        """The reference clipped to the workspace minus the margin; (pos, vel, acc, clipped)."""
+        lo, hi = self.lo + self.margin, self.hi - self.margin
+        p = np.asarray(th_d, float)
+        clipped = (p < lo) | (p > hi)
+        if not clipped.any():
+            return p, np.asarray(th_d_dot, float), np.asarray(th_d_ddot, float), clipped
+        v = np.where(clipped, 0.0, th_d_dot)
+        a = np.where(clipped, 0.0, th_d_ddot)
+        return np.clip(p, lo, hi), v, a, clipped
+
+    def compliance(self, theta) -> np.ndarray:
+        """Per axis: 1 farther than margin from the edge, linear to 0 at it, 0 beyond."""
+        th = np.asarray(theta, float)
+        dist = np.minimum(th - self.lo, self.hi - th)
+        if self.margin <= 0.0:
+            return (dist >= 0.0).astype(float)
+        return np.clip(dist / self.margin, 0.0, 1.0)
+
+    def zone(self, theta) -> tuple[str, list[int]]:
+        """('inside' | 'margin' | 'outside', axes concerned)."""
+        th = np.asarray(theta, float)
+        dist = np.minimum(th - self.lo, self.hi - th)
+        out = [i for i in range(3) if dist[i] < 0.0]
+        if out:
+            return 'outside', out
+        near = [i for i in range(3) if dist[i] < self.margin]
+        return ('margin', near) if near else ('inside', [])
+
+
+class SaturationMonitor:
+    def __init__(self, force_limits, window: float = 1.0, error_fraction: float = 0.1):
+        if not window > 0.0 or not 0.0 < error_fraction <= 1.0:
+            raise ValueError('saturation window must be > 0 s and error fraction in (0, 1]')
+        self.lo, self.hi = force_limits
+        self.window = float(window)
+        self.error_fraction = float(error_fraction)
+        self._samples = deque()        # (t, saturated actuators tuple)
+        self.count = 0
+        self.per_actuator = [0, 0, 0, 0]
+
+    def add(self, t: float, forces, saturated: bool) -> tuple[int, ...]:
+        f = np.asarray(forces, float)
+        tol = 1e-9 * max(abs(self.lo), abs(self.hi))
+        acts = tuple(i for i in range(len(f)) if f[i] >= self.hi - tol or f[i] <= self.lo + tol)
+        if saturated and not acts:
+            acts = (-1,)     # clipped inside the distribution, not at a single actuator
+        self._samples.append((t, acts))
+        while self._samples and self._samples[0][0] <= t - self.window:
+            self._samples.popleft()
+        if acts:
+            self.count += 1
+            for i in acts:
+                if i >= 0:
+                    self.per_actuator[i] += 1
+        return acts
+
+    def fraction(self) -> float:
+        if not self._samples:
+            return 0.0
+        return sum(1 for _, a in self._samples if a) / len(self._samples)
+
+    def persistent(self) -> bool:
+        return self.fraction() > self.error_fraction
+
+    def reset_window(self):
+        self._samples.clear()

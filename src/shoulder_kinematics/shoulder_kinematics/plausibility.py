@@ -1,0 +1,331 @@
+"""Plausibility of sensor samples: physics bounds and stamp checks (ROS-free).
+
+Well-formed is not enough: a sample is *plausible* only if the mechanism could have produced it.
+Every bound is derived from the robot description (shoulder_description: geometry, inertia,
+force limits, sensor noise, `plausibility.*`); `k` below is `plausibility.noise_sigmas`.
+
+Bounds (SensorBounds):
+* lengths: within the stroke `length_limits` widened by k sigma_l (a length at the end stop
+  plus noise is still plausible).
+* consistency of the four lengths: the FK least-squares residual. Four lengths, three unknowns:
+  near the optimum the residual vector is r = P n, P the projection on the one direction v
+  (unit, 4-vector) orthogonal to the columns of J = dl/dtheta, so r = (v . n) v with
+  v . n ~ N(0, sigma_l^2) for independent Gaussian noise n of sigma_l per LVDT. The FK reports
+  the RMS over the four lengths, |v . n| / 2: half-normal of scale sigma_l / 2. Bound:
+  k sigma_l / 2 (25 um for k = 5, 10 um noise), at least RESIDUAL_FLOOR (the FK's own
+  rounding) so that a noise-free description does not reject exact lengths.
+* velocity: the platform starts at rest inside the workspace; the largest acceleration
+  alpha_max the actuators can produce (below) over the whole workspace width w gives
+  |theta_dot_i| <= sqrt(2 alpha_max w). alpha_max = max over the estimation box of
+  (torque capacity + |G|) / lambda_min(M): the fastest the platform can be driven.
+* implied acceleration, as a torque: M(theta) theta_ddot + V + G must be within what the
+  actuators produce plus the largest plausible external torque, per generalized axis:
+  capacity_i(theta) + torque_bound_i(theta) + k sigma_tau_i, with capacity_i =
+  sum_j |J_ji| F_max (J = dl/dtheta) and sigma_tau_i the torque that LVDT noise alone puts in
+  the second difference (sqrt(6) sigma_l / dt^2 through the least-squares inverse of J, times
+  M).
+* Hall forces: within force_limits widened by k sigma_F.
+* force loop: the first-order loop (time constant T) with the command U_{k-1} held over the
+  period: F_k = a F_{k-1} + (1 - a) U_{k-1}, a = exp(-dt / T). Predicted from the measured
+  F_{k-1}, the error is n_k - a n_{k-1}, of sigma sigma_F sqrt(1 + a^2); bound k times that
+  outside the interval predicted for the commands the hardware may have held over the period
+  (the caller passes the range of the last few commands: command latency).
+* external torque (base frame, N m): each component within torque_margin times the largest
+  base-frame torque the actuators can produce about that axis anywhere in the estimation box
+  (sum_j |dl_j/domega_i| F_max).
+* orientation: within `estimation_limits` (beyond: the estimator does not report).
+
+Stamps (StampGuard): see its docstring.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoulder_kinematics.dynamics import ShoulderDynamics
+
+RESIDUAL_FLOOR = 1e-9        # [m] the FK's numerical floor (its rounding is < 1e-13 m)
+GRID_POINTS = 9              # per axis, for the maxima over the estimation box
+
+
+class ImplausibleError(ValueError):
+    """A well-formed sample the mechanism cannot have produced; the text says why."""
+
+
+class StampError(ValueError):
+    """A stamp rejected by the StampGuard (behind, or too far ahead of the time line)."""
+
+
+@dataclass(frozen=True)
+class SensorBounds:
+    length_range: tuple[float, float]    # [m]
+    max_residual: float                  # [m] FK RMS residual
+    max_velocity: np.ndarray             # [rad/s] per generalized rate
+    max_acceleration: np.ndarray         # [rad/s^2] alpha_i (for the velocity bound)
+    force_range: tuple[float, float]     # [N]
+    max_base_torque: np.ndarray          # [N m] per base axis
+    estimation_limits: tuple[float, float]  # [rad]
+    noise_sigmas: float
+
+
+def _box(limits, n=GRID_POINTS):
+    g = np.linspace(limits[0], limits[1], n)
+    return np.array(np.meshgrid(g, g, g, indexing='ij')).reshape(3, -1).T
+
+
+def sensor_bounds(params, dynamics: ShoulderDynamics | None = None) -> SensorBounds:
+    """Every bound of the module docstring, from the description."""
+    dyn = dynamics or ShoulderDynamics(params)
+    kin = dyn.kinematics
+    k = params.noise_sigmas
+    s_l, s_f = params.length_noise_rms, params.force_noise_rms
+    fmax = max(abs(params.force_limits[0]), abs(params.force_limits[1]))
+    lo, hi = params.length_limits
+    alpha, tau_base = np.zeros(3), np.zeros(3)
+    for th in _box(params.angle_limits):
+        m, _, g = dyn.model(th, np.zeros(3))
+        cap = np.abs(kin.jacobian_theta(th)).sum(axis=0) * fmax
+        alpha = np.maximum(alpha, np.abs(np.linalg.inv(m)) @ (cap + np.abs(g)))
+    for th in _box(params.estimation_limits):
+        tau_base = np.maximum(tau_base, np.abs(kin.jacobian_omega(th)).sum(axis=0) * fmax)
+    width = params.angle_limits[1] - params.angle_limits[0]
+    return SensorBounds(
+        length_range=(lo - k * s_l, hi + k * s_l),
+        max_residual=max(k * s_l / 2.0, RESIDUAL_FLOOR),
+        max_velocity=np.sqrt(2.0 * alpha * width),
+        max_acceleration=alpha,
+        force_range=(params.force_limits[0] - k * s_f, params.force_limits[1] + k * s_f),
+        max_base_torque=params.torque_margin * tau_base,
+        estimation_limits=tuple(params.estimation_limits),
+        noise_sigmas=k)
+
+
+def residual_samples(params, theta, n: int, rng) -> np.ndarray:
+    """FK residuals of n noisy copies of the lengths at theta (for the derivation's test)."""
+    from shoulder_kinematics.kinematics import ShoulderKinematics
+    kin = ShoulderKinematics(params, max_residual=1.0)
+    l0 = kin.lengths(theta)
+    return np.array([kin.forward(l0 + rng.normal(0.0, params.length_noise_rms, 4)).residual
+                     for _ in range(n)])
+
+
+def second_difference_sigma(sigma: float, dt1: float, dt0: float) -> float:
+    """Sigma of ((l2 - l1)/dt1 - (l1 - l0)/dt0) / ((dt1 + dt0)/2) for independent length
+    noise of sigma (sqrt(6) sigma / dt^2 for equal intervals)."""
+    return sigma * math.sqrt(1 / dt1 ** 2 + (1 / dt1 + 1 / dt0) ** 2 + 1 / dt0 ** 2) / (
+        0.5 * (dt1 + dt0))
+
+
+class PlausibilityChecks:
+    """The checks of one description: each raises ImplausibleError with the reason."""
+
+    def __init__(self, params, dynamics: ShoulderDynamics | None = None):
+        self.params = params
+        self.dynamics = dynamics or ShoulderDynamics(params)
+        self.kin = self.dynamics.kinematics
+        self.bounds = sensor_bounds(params, self.dynamics)
+        self.fmax = max(abs(params.force_limits[0]), abs(params.force_limits[1]))
+
+    # -- lengths --------------------------------------------------------------------------
+    def lengths(self, lengths):
+        lo, hi = self.bounds.length_range
+        for i, li in enumerate(lengths):
+            if not lo <= li <= hi:
+                raise ImplausibleError(
+                    f'actuator_{i + 1} length {li:.6g} m is outside the stroke '
+                    f'[{lo:.6g}, {hi:.6g}] m (length_limits +- {self.bounds.noise_sigmas:g} sigma)')
+
+    def residual(self, residual: float):
+        if residual > self.bounds.max_residual:
+            raise ImplausibleError(
+                f'the four lengths disagree: FK residual {residual:.3g} m > '
+                f'{self.bounds.max_residual:.3g} m ({self.bounds.noise_sigmas:g} sigma of '
+                f'{self.params.length_noise_rms:.3g} m LVDT noise)')
+
+    # -- orientation and its rates --------------------------------------------------------
+    def orientation(self, theta):
+        lo, hi = self.bounds.estimation_limits
+        for name, t in zip(('theta_x', 'theta_y', 'theta_z'), theta):
+            if not lo <= t <= hi:
+                raise ImplausibleError(f'{name} = {t:.4g} rad is outside the estimator range '
+                                       f'[{lo:.4g}, {hi:.4g}] rad')
+
+    def velocity(self, theta_dot):
+        for name, v, vmax in zip(('theta_x', 'theta_y', 'theta_z'), theta_dot,
+                                 self.bounds.max_velocity):
+            if abs(v) > vmax:
+                raise ImplausibleError(
+                    f'{name} rate {v:.4g} rad/s exceeds {vmax:.4g} rad/s (the fastest the '
+                    f'actuators can drive the platform across the workspace)')
+
+    def torque_capacity(self, theta) -> np.ndarray:
+        """Per generalized axis: sum_j |J_ji| F_max [N m]."""
+        return np.abs(self.kin.jacobian_theta(theta)).sum(axis=0) * self.fmax
+
+    def acceleration(self, theta, theta_dot, theta_ddot, length_accel_sigma: float):
+        """M theta_ddot + V + G within capacity + external bound + k sigma of the noise.
+
+        length_accel_sigma [m/s^2]: the sigma that the length noise alone puts in the second
+        difference of each length (second_difference_sigma)."""
+        theta = np.asarray(theta, float)
+        m, v, g = self.dynamics.model(theta, np.asarray(theta_dot, float))
+        implied = m @ np.asarray(theta_ddot, float) + v + g
+        j = self.kin.jacobian_theta(theta)
+        cap = np.abs(j).sum(axis=0) * self.fmax
+        # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
+        from shoulder_kinematics.rotation import generalized_from_base_torque
+        e = np.array([generalized_from_base_torque(theta, c) for c in np.eye(3)])  # rows E^T e_c
+        ext = np.abs(e).T @ self.bounds.max_base_torque
+        jinv = np.linalg.pinv(j)                                     # 3x4 least squares
+        sigma = np.sqrt(((m @ jinv) ** 2).sum(axis=1)) * length_accel_sigma
+        limit = cap + ext + self.bounds.noise_sigmas * sigma
+        bad = np.abs(implied) > limit
+        if np.any(bad):
+            i = int(np.argmax(np.abs(implied) / limit))
+            raise ImplausibleError(
+                f'implied acceleration {np.round(theta_ddot, 1).tolist()} rad/s^2 needs '
+                f'{implied[i]:.4g} N m on axis {i} > {limit[i]:.4g} N m (actuators '
+                f'{cap[i]:.4g} + external bound {ext[i]:.4g} + noise)')
+
+    # -- forces and torques ----------------------------------------------------------------
+    def forces(self, forces):
+        lo, hi = self.bounds.force_range
+        for i, f in enumerate(forces):
+            if not lo <= f <= hi:
+                raise ImplausibleError(
+                    f'actuator_{i + 1} force {f:.6g} N is outside the actuator range '
+                    f'[{lo:.6g}, {hi:.6g}] N (force_limits +- {self.bounds.noise_sigmas:g} sigma)')
+
+    def force_prediction(self, forces, previous_forces, command_lo, command_hi, dt: float):
+        """Measured forces vs the first-order loop's answer, over dt, from previous_forces
+        (measured) to a command held over the period somewhere within [command_lo,
+        command_hi] (per actuator; equal: one known command)."""
+        a = math.exp(-dt / self.params.force_time_constant)
+        f = np.asarray(forces, float)
+        base = a * np.asarray(previous_forces, float)
+        p_lo = base + (1.0 - a) * np.asarray(command_lo, float)
+        p_hi = base + (1.0 - a) * np.asarray(command_hi, float)
+        tol = self.bounds.noise_sigmas * self.params.force_noise_rms * math.sqrt(1.0 + a * a)
+        tol += 1e-9 * self.fmax
+        dev = np.maximum(p_lo - f, f - p_hi)          # distance outside the predicted interval
+        if np.any(dev > tol):
+            i = int(np.argmax(dev))
+            raise ImplausibleError(
+                f'actuator_{i + 1} force {f[i]:.6g} N is not what the force loop delivers: '
+                f'predicted [{p_lo[i]:.6g}, {p_hi[i]:.6g}] N from the last commands '
+                f'(tolerance {tol:.3g} N, {self.bounds.noise_sigmas:g} sigma)')
+
+    def base_torque(self, tau):
+        bound = self.bounds.max_base_torque
+        for name, t, b in zip('xyz', tau, bound):
+            if abs(t) > b:
+                raise ImplausibleError(
+                    f'external torque {name} = {t:.6g} N m exceeds {b:.6g} N m ('
+                    f'{self.params.torque_margin:g} x what the actuators can resist)')
+
+
+class StampGuard:
+    """One bad stamp never blinds: the time line of one input stream.
+
+    * The period is the median of the last 15 accepted increments (until two are known, any
+      forward stamp is accepted).
+    * A stamp at or behind the last accepted one, or more than `max_ahead_periods` periods
+      ahead of it, is rejected (StampError) and does *not* become the new reference point.
+    * A clock jump: `jump_samples` consecutive rejected stamps that follow each other on a
+      new time line (each within max_ahead_periods periods after the previous one, no
+      accepted sample in between) are a real time jump (clock reset, restarted source). The
+      last of them is accepted, the time line restarts there and check() returns 'jump': the
+      caller re-initialises what depends on time (velocity filter, control timing) and then
+      accept()s the sample as the first of the new line.
+    check() returns 'ok', 'first' (no time line yet) or 'jump', or raises StampError.
+    """
+
+    def __init__(self, max_ahead_periods: float = 100.0, jump_samples: int = 5):
+        if not max_ahead_periods > 1.0:
+            raise ValueError(f'max_ahead_periods must be > 1, got {max_ahead_periods}')
+        if jump_samples < 2:
+            raise ValueError(f'jump_samples must be >= 2, got {jump_samples}')
+        self.max_ahead = float(max_ahead_periods)
+        self.jump_samples = int(jump_samples)
+        self.reset()
+        self.jumps = 0
+
+    def reset(self):
+        self.last: int | None = None
+        self._incs: list[int] = []
+        self._cand: list[int] = []
+
+    @property
+    def period_ns(self) -> int | None:
+        if len(self._incs) < 2:
+            return None
+        return int(sorted(self._incs)[len(self._incs) // 2])
+
+    def _far(self, d: int) -> bool:
+        p = self.period_ns
+        return p is not None and d > self.max_ahead * p
+
+    def check(self, stamp_ns: int) -> str:
+        """The verdict for a stamp; 'ok' and 'first' are committed only by accept() (a sample
+        rejected later for another reason must not become the reference point)."""
+        stamp_ns = int(stamp_ns)
+        if self.last is None:
+            return 'first'
+        d = stamp_ns - self.last
+        if 0 < d and not self._far(d):
+            self._cand = []
+            return 'ok'
+        # rejected: is it the continuation of a new time line?
+        if self._cand and 0 < stamp_ns - self._cand[-1] and not self._far(stamp_ns - self._cand[-1]):
+            self._cand.append(stamp_ns)
+        else:
+            self._cand = [stamp_ns]
+        if len(self._cand) >= self.jump_samples:
+            self.jump_from = self.last
+            incs = [b - a for a, b in zip(self._cand, self._cand[1:])]
+            self.reset()
+            self._incs = incs[-15:]
+            self.jumps += 1
+            return 'jump'
+        p = self.period_ns
+        if d <= 0:
+            raise StampError(f'stamp {stamp_ns * 1e-9:.9f} s does not follow the previous one '
+                             f'({self.last * 1e-9:.9f} s)')
+        raise StampError(f'stamp {stamp_ns * 1e-9:.9f} s is {d / p:.3g} periods ahead of the '
+                         f'previous one ({self.last * 1e-9:.9f} s, period {p * 1e-9:.3g} s; '
+                         f'limit {self.max_ahead:g} periods)')
+
+    def accept(self, stamp_ns: int):
+        """Commit a stamp that check() let through and whose sample was used."""
+        stamp_ns = int(stamp_ns)
+        if self.last is not None:
+            self._incs = (self._incs + [stamp_ns - self.last])[-15:]
+        self.last = stamp_ns
+        self._cand = []
+
+
+class RunMonitor:
+    """Consecutive implausible samples: a run of `limit` of them is an error."""
+
+    def __init__(self, limit: int):
+        if limit < 1:
+            raise ValueError(f'the run limit must be >= 1, got {limit}')
+        self.limit = int(limit)
+        self.run = 0
+        self.errors = 0          # runs that reached the limit
+        self.in_error = False
+
+    def bad(self) -> bool:
+        """Count one; True exactly when the run reaches the limit."""
+        self.run += 1
+        if self.run == self.limit:
+            self.errors += 1
+            self.in_error = True
+            return True
+        return False
+
+    def good(self):
+        self.run = 0
+        self.in_error = False

@@ -78,7 +78,12 @@ class InputChecks:
         self._commands.clear()
 
     def _stamp(self, stream, stamp_ns) -> str:
-        return self.guards[stream].check(stamp_ns)
+        """The stamp verdict; a plausible stamp extends its time line at once, even if the
+        values are rejected next (a run of implausible values must not make the next good
+        stamp look far ahead)."""
+        verdict = self.guards[stream].check(stamp_ns)
+        self.guards[stream].accept(stamp_ns)
+        return verdict
 
     def check_state(self, stamp_ns: int, theta, theta_dot) -> str:
         """'ok' | 'first' | 'jump' (restart the timing), or raises; accepts on success."""
@@ -96,14 +101,12 @@ class InputChecks:
             c.acceleration(theta, theta_dot, (theta_dot - v0) / dt,
                            second_difference_sigma(self.params.length_noise_rms, dt, dt0))
             self._prev_dd = dt
-        self.guards[contract.PLATFORM_STATE].accept(stamp_ns)
         self._state = (int(stamp_ns), theta_dot)
         return verdict
 
     def check_torque(self, stamp_ns: int, tau_base) -> str:
         verdict = self._stamp(contract.EXTERNAL_TORQUE, stamp_ns)
         self.checks.base_torque(tau_base)
-        self.guards[contract.EXTERNAL_TORQUE].accept(stamp_ns)
         return verdict
 
     def check_forces(self, stamp_ns: int, forces) -> str:
@@ -121,7 +124,6 @@ class InputChecks:
             # the command answering the previous sample is known: check the loop's answer
             lo, hi = np.min(cmds, axis=0), np.max(cmds, axis=0)
             self.checks.force_prediction(f, prev[1], lo, hi, (stamp_ns - prev[0]) * 1e-9)
-        self.guards[contract.ACTUATOR_STATES].accept(stamp_ns)
         self._forces = (int(stamp_ns), f)
         return verdict
 

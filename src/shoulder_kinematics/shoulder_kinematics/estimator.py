@@ -12,8 +12,9 @@ stamp guard (far-ahead and backward stamps rejected without becoming the referen
 jump restarts the estimator: velocity filter re-initialised, first sample of the new time line
 reports zero velocity), then FK with the angles allowed up to the description's
 `estimation_limits` (the workspace `angle_limits` are only flagged: `outside_workspace`), the
-stroke, the residual bound, and the raw velocity and implied acceleration bounds. A rejected
-sample changes nothing: the next one is differenced against the last accepted sample.
+stroke, the residual bound, and the raw velocity and implied acceleration bounds. A sample
+rejected for its values is not a reference for the velocity (the next one is differenced
+against the last accepted sample), but its stamp, if plausible, extends the time line.
 """
 from __future__ import annotations
 
@@ -121,11 +122,13 @@ class PlausibleEstimator:
     def update(self, stamp_ns: int, lengths) -> PlatformEstimate:
         self.checks.lengths(lengths)                  # before the guard: cheap, no state
         verdict = self.guard.check(stamp_ns)          # StampError: rejected, nothing changed
+        # a plausible stamp extends the time line even if the values are rejected below (a
+        # run of implausible values must not make the next good stamp look far ahead)
+        self.guard.accept(stamp_ns)
         if verdict == 'jump':
             self.estimator.reset()
         stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
         est = self.estimator.update(stamp, lengths, self._check)
-        self.guard.accept(stamp_ns)
         lo, hi = self.workspace
         outside = not all(lo <= t <= hi for t in est.theta)
         return PlatformEstimate(est.stamp, est.theta, est.theta_dot, est.residual,

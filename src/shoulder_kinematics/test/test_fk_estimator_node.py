@@ -33,6 +33,8 @@ pytestmark = pytest.mark.integration
 STATUS = '/shoulder/fk_estimator'   # f'{namespace}/fk_estimator' in publish_diagnostics
 DT_NS = 1_000_000                   # 1 ms between samples
 T0_NS = 2_000_000_000               # first stamp: 2 s
+DT_BAD_NS = 100_000_000             # 0.1 s between the samples of the bad-sample test
+SLOW_NS = 1_000_000_000             # 1 s between samples of unrelated orientations
 
 
 @pytest.fixture(scope='module')
@@ -103,17 +105,19 @@ def _workspace_orientations(kin) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- orientation
 def test_orientations_over_workspace(ros_graph, kin):
+    """Orientations 1 s apart: jumps across the workspace within 1 ms would be implausible
+    (rates far above the velocity bound), 1 s apart they are slow moves."""
     h = FkHarness(ros_graph)
     thetas = _workspace_orientations(kin)
     for k, theta in enumerate(thetas):
-        stamp = T0_NS + k * DT_NS
+        stamp = T0_NS + k * SLOW_NS
         state, pose = h.exchange(h.sample(stamp, kin.lengths(theta)))
         _check_output(state, pose, stamp, theta)
     # names in another order are matched by name, not position
     theta = np.array([0.12, -0.2, 0.31])
     lengths = kin.lengths(theta)
     order = [2, 0, 3, 1]
-    stamp = T0_NS + len(thetas) * DT_NS
+    stamp = T0_NS + len(thetas) * SLOW_NS
     state, pose = h.exchange(h.sample(stamp, [lengths[i] for i in order],
                                       [contract.ACTUATOR_NAMES[i] for i in order]))
     _check_output(state, pose, stamp, theta)
@@ -211,6 +215,7 @@ def test_velocity_filtered_default_cutoff(ros_graph, kin):
 
 # ---------------------------------------------------------------------------- bad input
 def test_bad_samples_are_rejected_and_counted(ros_graph, kin):
+    """Good samples 0.1 s apart (the orientation steps between them are then slow moves)."""
     h = FkHarness(ros_graph)
     good = [np.array([0.05 * i, -0.03 * i, 0.02 * i]) for i in range(7)]
     l_ok = kin.lengths(good[0])
@@ -230,9 +235,9 @@ def test_bad_samples_are_rejected_and_counted(ros_graph, kin):
     valid_stamps.append(stamp)
     for i, (what, lengths, names) in enumerate(bad):
         if what == 'stamp going backwards':
-            bad_stamp = valid_stamps[-1] - DT_NS // 2      # before the last accepted sample
+            bad_stamp = valid_stamps[-1] - DT_BAD_NS // 2      # before the last accepted sample
         else:
-            bad_stamp = stamp + DT_NS
+            bad_stamp = stamp + DT_BAD_NS
             stamp = bad_stamp
         h.pub.publish(h.sample(bad_stamp, lengths, names))
         bad_stamps.append(bad_stamp)
@@ -241,7 +246,7 @@ def test_bad_samples_are_rejected_and_counted(ros_graph, kin):
                         what=f'rejected = {i + 1} after the {what} sample')
         # the node still answers the next valid sample, and nothing came for the bad one
         # (platform_state is delivered in order)
-        stamp += DT_NS
+        stamp += DT_BAD_NS
         theta = good[i + 1]
         state, pose = h.exchange(h.sample(stamp, kin.lengths(theta)))
         _check_output(state, pose, stamp, theta)

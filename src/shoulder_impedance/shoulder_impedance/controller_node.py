@@ -288,9 +288,9 @@ class ImpedanceControllerNode(Node):
         acts = self.saturation.add(r.stamp_ns * 1e-9, r.forces, r.saturated)
         if acts:
             names = ['distribution' if i < 0 else contract.ACTUATOR_NAMES[i] for i in acts]
-            n = sum(1 for _, a in self.saturation._samples if a)
+            n, total = self.saturation.recent()
             text = (f'commands saturated at the force limits on {", ".join(names)}: {n} of the '
-                    f'last {len(self.saturation._samples)} samples (1 s), '
+                    f'last {total} samples (1 s), '
                     f'{self.saturation.count} in all')
             if self.saturation.persistent():
                 self.get_logger().error(text + f' (> {self.sat_fraction:.0%}: persistent)',
@@ -317,7 +317,7 @@ class ImpedanceControllerNode(Node):
         bad = sum(self.rejected.values()) + counts['references_refused']
         fallback = counts['torque_missing'] + counts['forces_missing']
         level = DiagnosticStatus.WARN if bad or fallback else DiagnosticStatus.OK
-        sat_now = sum(1 for _, a in self.saturation._samples if a)
+        sat_now = self.saturation.recent()[0]
         errors = [t for t in (self.run_error, self.edge_error) if t]
         if self.saturation.persistent():
             errors.append(f'saturation persists: {self.saturation.fraction():.0%} of the last '

@@ -199,6 +199,10 @@ class SaturationMonitor:
                     self.per_actuator[i] += 1
         return acts
 
+    def recent(self) -> tuple[int, int]:
+        """(saturated samples, samples) in the last window."""
+        return sum(1 for _, a in self._samples if a), len(self._samples)
+
     def fraction(self) -> float:
         if not self._samples:
             return 0.0

@@ -150,3 +150,34 @@ def test_a_run_of_implausible_inputs_is_an_error(ros_graph):
     assert not any(T0_NS + k * DT_NS in h.cmds.by_stamp for k in range(5, 12))
     commanded(h, 12)                          # recovers when the input is plausible again
     assert h.proc.alive()
+
+
+def test_saturation_warns_with_the_count_and_persistent_saturation_is_an_error(ros_graph):
+    """A theta_z rate error asks for u_z = M_zz M_D,z^-1 B_z e_dot = 0.5 N m s/rad e_dot about
+    z; the actuators give 58 N m there, so above ~116 rad/s the command saturates. The rate is
+    ramped (0 to 250 rad/s in 20 samples: an acceleration the actuators can produce) and stays
+    below the rate bound (383 rad/s): plausible input, saturated output."""
+    h = ControllerHarness(ros_graph, EXACT_LAW_PARAMS)
+    zero = [0.0, 0.0, 0.0]
+    k = 0
+
+    def step(wz):
+        nonlocal k
+        ns = send(h, k, theta=zero, theta_dot=[0.0, 0.0, wz], tau=zero)
+        k += 1
+        return h.cmds.wait_for_stamp(ns)
+    ramp = [250.0 * i / 20 for i in range(21)]
+    for _ in range(300):
+        step(0.0)
+    peak = max(np.abs(step(w).effort).max() for w in ramp + ramp[::-1])
+    assert peak == pytest.approx(1500.0)
+    d = h.wait_diag(lambda d: rg.count(d, 'samples') == k, 'all samples computed')
+    n_sat = rg.count(d, 'saturated')
+    assert 0 < n_sat < 0.1 * k                          # a few: WARN, not ERROR
+    assert d['_level'] == 1 and 'saturated samples in the last second' in d['_message']
+    assert rg.count(d, 'saturated_last_second') == n_sat
+    assert sum(map(int, d['saturated_per_actuator'].split(','))) >= n_sat   # named actuators
+    for w in ramp + [250.0] * 100:                      # then most of the last second
+        step(w)
+    d = h.wait_diag(lambda d: d['_level'] == 2, 'ERROR for persistent saturation')
+    assert 'saturation persists' in d['_message']

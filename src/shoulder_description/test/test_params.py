@@ -440,7 +440,7 @@ def test_estimation_limits_within_the_fk_branch(tree):
 def test_estimation_box_is_well_conditioned(params):
     """The YAML's derivation: dl/domega well conditioned over the whole estimation box (the
     FK and the Jacobian-based velocity are valid there). At the workspace centre the inverse
-    condition number is about 0.05; the bound asks for a third of it at the worst corner."""
+    condition number is about 0.06; the bound asks for a third of it at the worst corner."""
     from shoulder_kinematics.kinematics import ShoulderKinematics
     kin = ShoulderKinematics(params)
     lo, hi = params.estimation_limits

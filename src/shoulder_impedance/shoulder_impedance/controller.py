@@ -41,7 +41,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from shoulder_impedance.distribution import ForceDistribution, ForceLagCompensation
-from shoulder_impedance.input_checks import Implausible, WorkspaceEdge
+from shoulder_impedance.input_checks import Implausible, Unusable, WorkspaceEdge
 from shoulder_impedance.gains import GainError, TargetImpedance, design_gains, hz_to_rad_s
 from shoulder_impedance.law import ImpedanceLaw, ResidualMonitor
 from shoulder_impedance.sync import ExactTimeSync
@@ -341,6 +341,8 @@ class ControlLoop:
             torque_missing = TORQUE in r.missing
             tau_base = r.fallback[TORQUE] if torque_missing else r.values[TORQUE]
         forces = r.values.get(FORCES)                 # None if missing or not required
+        if isinstance(forces, Unusable):
+            forces = None                             # off the force loop: not used
         return self.controller.step(r.stamp_ns, theta, theta_dot, tau_base, forces,
                                     torque_missing=torque_missing, inputs=r.reason)
 

@@ -36,8 +36,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from shoulder_impedance import controller as ctl
 from shoulder_impedance.gains import GainError
-from shoulder_impedance.input_checks import (Implausible, ImplausibleError, InputChecks,
-                                             SaturationMonitor, StampError, WorkspaceEdge)
+from shoulder_impedance.input_checks import (ForceLoopMismatch, Implausible, ImplausibleError,
+                                             InputChecks, SaturationMonitor, StampError,
+                                             Unusable, WorkspaceEdge)
 from shoulder_impedance.sync import SyncError
 from shoulder_impedance.trajectory import TrajectoryError
 from shoulder_kinematics import contract
@@ -109,7 +110,8 @@ class ImpedanceControllerNode(Node):
         self.checks = InputChecks(self.params, max_ahead_periods=ahead, jump_samples=jump,
                                   max_rejected_run=run)
         self.saturation = SaturationMonitor(self.params.force_limits, 1.0, self.sat_fraction)
-        self.input_counts = {'implausible': 0, 'bad_stamp': 0, 'clock_jumps': 0,
+        self.input_counts = {'implausible': 0, 'bad_stamp': 0, 'force_loop_mismatch': 0,
+                             'clock_jumps': 0,
                              'edge_margin_samples': 0, 'edge_outside_samples': 0}
         self.run_error = ''
         self.edge_error = ''
@@ -165,6 +167,11 @@ class ImpedanceControllerNode(Node):
             return check(*args)
         except StampError as exc:
             self._reject(key, f'{topic} rejected (stamp): {exc}', 'bad_stamp')
+        except ForceLoopMismatch as exc:
+            self.input_counts['force_loop_mismatch'] += 1
+            self.last_error = f'{topic} forces not used: {exc}'
+            self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
+            return Unusable(str(exc))
         except ImplausibleError as exc:
             self._reject(key, f'{topic} rejected (implausible): {exc}', 'implausible')
             return Implausible(str(exc))
@@ -213,7 +220,7 @@ class ImpedanceControllerNode(Node):
                            contract.stamp_to_ns(msg.header.stamp), v)
         if ok is None:
             return
-        if ok == 'jump':
+        if isinstance(ok, str) and ok == 'jump':
             self._jump('external_torque', msg.header.stamp)
         self._feed(ctl.TORQUE, msg.header.stamp, ok if isinstance(ok, Implausible) else v)
 
@@ -230,9 +237,10 @@ class ImpedanceControllerNode(Node):
                            contract.stamp_to_ns(msg.header.stamp), f)
         if ok is None:
             return
-        if ok == 'jump':
+        if isinstance(ok, str) and ok == 'jump':
             self._jump('actuator_states', msg.header.stamp)
-        self._feed(ctl.FORCES, msg.header.stamp, ok if isinstance(ok, Implausible) else f)
+        self._feed(ctl.FORCES, msg.header.stamp,
+                   ok if isinstance(ok, (Implausible, Unusable)) else f)
 
     def on_poll(self):
         self._publish(self.loop.poll(time.monotonic()))

@@ -47,7 +47,7 @@ from shoulder_kinematics import contract
 from shoulder_kinematics.plausibility import (ImplausibleError, PlausibilityChecks, RunMonitor,
                                               StampError, second_difference_sigma, StampGuard)
 
-__all__ = ['Implausible', 'InputChecks', 'WorkspaceEdge', 'SaturationMonitor',
+__all__ = ['Implausible', 'Unusable', 'ForceLoopMismatch', 'InputChecks', 'WorkspaceEdge', 'SaturationMonitor',
            'ImplausibleError', 'StampError']
 
 
@@ -55,6 +55,17 @@ __all__ = ['Implausible', 'InputChecks', 'WorkspaceEdge', 'SaturationMonitor',
 class Implausible:
     """Stands in the matching for an input of sample k that failed its check."""
     reason: str
+
+
+@dataclass(frozen=True)
+class Unusable:
+    """Measured forces of sample k within range but off the force loop's prediction: not
+    used (no force-lag compensation for the sample, counted forces_missing), not a skip."""
+    reason: str
+
+
+class ForceLoopMismatch(ImplausibleError):
+    """Forces within the actuator range but not what the force loop delivers."""
 
 
 class InputChecks:
@@ -119,12 +130,15 @@ class InputChecks:
         prev = self._forces
         cmds = [u for s, u in self._commands]
         period = self.guards[contract.ACTUATOR_STATES].period_ns
+        self._forces = (int(stamp_ns), f)
         if (prev is not None and self._commands and self._commands[-1][0] == prev[0]
                 and period is not None and stamp_ns - prev[0] <= 1.5 * period):
             # the command answering the previous sample is known: check the loop's answer
             lo, hi = np.min(cmds, axis=0), np.max(cmds, axis=0)
-            self.checks.force_prediction(f, prev[1], lo, hi, (stamp_ns - prev[0]) * 1e-9)
-        self._forces = (int(stamp_ns), f)
+            try:
+                self.checks.force_prediction(f, prev[1], lo, hi, (stamp_ns - prev[0]) * 1e-9)
+            except ImplausibleError as exc:
+                raise ForceLoopMismatch(str(exc)) from None
         return verdict
 
     def commanded(self, stamp_ns: int, forces):

@@ -4,7 +4,8 @@ estimator, as in test_controller_node.py).
 Every case is well formed (the node used to command it): the sample with the implausible
 input gets no actuator_commands, the samples after it do.
 * external torque 1e4 N m; Hall forces of 1e5 N; platform_state at 1.2 rad; a 400 rad/s
-  velocity spike;
+  velocity spike (forces in range but off the force loop's prediction are only not used:
+  that sample is commanded without the force-lag compensation);
 * one platform_state or actuator_states message stamped +1000 s: the normal samples after it
   are commanded;
 * a run of max_rejected_run implausible inputs raises ERROR on /diagnostics.
@@ -101,13 +102,14 @@ def test_hall_forces_of_1e5_n_are_not_commanded(ros_graph, params):
     for k in range(11, 15):                   # the loop's forces again: commanded
         loop.answer(h.cmds.wait_for_stamp(send(h, k, forces=loop.f)))
     assert ns not in h.cmds.by_stamp
-    # forces the loop cannot have produced from the last command (+100 N): rejected too
-    ns = send(h, 15, forces=loop.f + 100.0)
-    d = rejected(h, 2, 'forces off the force loop rejected')
-    assert 'force loop' in d['last_error']
-    assert ns not in h.cmds.by_stamp
-    d = h.wait_diag(lambda d: rg.count(d, 'samples') == 14, 'samples')
-    assert rg.count(d, 'rejected_actuator_states') == 2
+    # forces in range that the loop cannot have produced from the last commands (+100 N):
+    # not used (the sample is commanded without the force-lag compensation), counted
+    cmd = h.cmds.wait_for_stamp(send(h, 15, forces=loop.f + 100.0))
+    d = h.wait_diag(lambda d: rg.count(d, 'samples') == 15, 'samples')
+    assert rg.count(d, 'force_loop_mismatch') == 1 and rg.count(d, 'forces_missing') == 1
+    assert rg.count(d, 'rejected_actuator_states') == 1 and rg.count(d, 'implausible') == 1
+    assert 'force loop' in d['last_error'] or 'without its actuator_states' in d['last_error']
+    assert rg.finite(cmd.effort)
     assert h.proc.alive()
 
 

@@ -188,3 +188,29 @@ def test_saturation_monitor(params):
         s.add(k * 1e-3, [0.0, -fmax, 0.0, 0.0], True)
     assert s.persistent() and s.per_actuator[1] == 200
     assert s.count == 250
+
+
+def test_forces_off_the_loop_are_not_used_but_the_sample_is_commanded(params):
+    from shoulder_impedance.input_checks import ForceLoopMismatch, Unusable
+    target = design_gains(hz_to_rad_s(4.0), 0.5, [0.5, 0.5, 0.1])
+    cont = ctl.ImpedanceController(params, target, force_lag_compensation=True)
+    loop = ctl.ControlLoop(cont, ctl.required_inputs(), 0.05)
+    out = []
+    for k in range(3):
+        f = Unusable('test') if k == 2 else [1.0, 2.0, 3.0, 4.0]
+        out += loop.add(ctl.FORCES, T0 + k * DT_NS, f, 0.0)
+        out += loop.add(ctl.TORQUE, T0 + k * DT_NS, [0.0] * 3, 0.0)
+        out += loop.add(ctl.STATE, T0 + k * DT_NS, ([0.0] * 3, [0.0] * 3), 0.0)
+    assert len(out) == 3
+    assert out[1].lag_compensated and not out[1].forces_missing
+    assert out[2].forces_missing and not out[2].lag_compensated
+    # InputChecks raises the subclass for that case, so the node can tell it from a skip
+    c = InputChecks(params)
+    a = math.exp(-DT_NS * 1e-9 / params.force_time_constant)
+    f = np.zeros(4)
+    for k in range(5):
+        c.check_forces(T0 + k * DT_NS, f)
+        c.commanded(T0 + k * DT_NS, np.full(4, 10.0))
+        f = a * f + (1 - a) * 10.0
+    with pytest.raises(ForceLoopMismatch):
+        c.check_forces(T0 + 5 * DT_NS, f + 100.0)

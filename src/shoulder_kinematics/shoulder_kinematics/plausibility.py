@@ -14,10 +14,12 @@ Bounds (SensorBounds):
   the RMS over the four lengths, |v . n| / 2: half-normal of scale sigma_l / 2. Bound:
   k sigma_l / 2 (25 um for k = 5, 10 um noise), at least RESIDUAL_FLOOR (the FK's own
   rounding) so that a noise-free description does not reject exact lengths.
-* velocity: the platform starts at rest inside the workspace; the largest acceleration
-  alpha_max the actuators can produce (below) over the whole workspace width w gives
-  |theta_dot_i| <= sqrt(2 alpha_max w). alpha_max = max over the estimation box of
-  (torque capacity + |G|) / lambda_min(M): the fastest the platform can be driven.
+* velocity: the platform starts at rest inside the workspace; accelerating at the largest
+  acceleration the actuators can produce over the whole workspace width w gives
+  |theta_dot_i| <= sqrt(2 alpha_i w), per axis, alpha_i = max over the workspace box
+  (angle_limits, where the platform is driven) of sum_j |M^-1_ij| (capacity_j + |G_j|)
+  (capacity below). This bounds what the actuators can do; an external torque that would add
+  more is itself implausible (below). Default description: (280, 254, 383) rad/s.
 * implied acceleration, as a torque: M(theta) theta_ddot + V + G must be within what the
   actuators produce plus the largest plausible external torque, per generalized axis:
   capacity_i(theta) + torque_bound_i(theta) + k sigma_tau_i, with capacity_i =

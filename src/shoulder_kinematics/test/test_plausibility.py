@@ -118,9 +118,15 @@ def _bang_bang(params, signs, dt=1e-4):
     return vmax
 
 
-@pytest.mark.parametrize('seed', range(6))
-def test_actuators_at_their_limits_stay_within_the_rate_bounds(params, seed):
-    signs = np.random.default_rng(seed).choice([-1.0, 1.0], 4)
+# every sign pattern but +-(1, 1, 1, 1): that one lies along the null direction of J^T at
+# theta = 0 (equal forces, no torque) and leaves the platform at rest
+PATTERNS = [p for p in np.array(np.meshgrid(*[[-1.0, 1.0]] * 4)).reshape(4, -1).T
+            if abs(p.sum()) < 4]
+
+
+@pytest.mark.parametrize('signs', PATTERNS,
+                         ids=lambda p: ''.join('-' if x < 0 else '+' for x in p))
+def test_actuators_at_their_limits_stay_within_the_rate_bounds(params, signs):
     vmax = _bang_bang(params, signs)
     bound = sensor_bounds(params).max_velocity
     assert np.all(vmax <= bound), (signs, vmax, bound)

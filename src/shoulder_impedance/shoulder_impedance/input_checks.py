@@ -47,8 +47,8 @@ from shoulder_kinematics import contract
 from shoulder_kinematics.plausibility import (ImplausibleError, PlausibilityChecks, RunMonitor,
                                               StampError, second_difference_sigma, StampGuard)
 
-__all__ = ['Implausible', 'Unusable', 'ForceLoopMismatch', 'InputChecks', 'WorkspaceEdge', 'SaturationMonitor',
-           'ImplausibleError', 'StampError']
+__all__ = ['Implausible', 'Unusable', 'ForceLoopMismatch', 'InputChecks', 'WorkspaceEdge',
+           'SaturationMonitor', 'ImplausibleError', 'StampError']
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,8 @@ class FkEstimatorNode(Node):
             f'parameters {self.params.source_file}; plausible: lengths '
             f'[{b.length_range[0]:.5g}, {b.length_range[1]:.5g}] m, FK residual <= '
             f'{b.max_residual:.3g} m, |rate| <= {[round(float(v), 1) for v in b.max_velocity]} '
-            f'rad/s, angles within [{b.estimation_limits[0]:.4g}, {b.estimation_limits[1]:.4g}] rad')
+            f'rad/s, angles within [{b.estimation_limits[0]:.4g}, '
+            f'{b.estimation_limits[1]:.4g}] rad')
 
     def reject(self, why: str, kind: str):
         self.rejected += 1

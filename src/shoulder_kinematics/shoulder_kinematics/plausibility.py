@@ -280,7 +280,8 @@ class StampGuard:
             self._cand = []
             return 'ok'
         # rejected: is it the continuation of a new time line?
-        if self._cand and 0 < stamp_ns - self._cand[-1] and not self._far(stamp_ns - self._cand[-1]):
+        step = stamp_ns - self._cand[-1] if self._cand else 0
+        if self._cand and 0 < step and not self._far(step):
             self._cand.append(stamp_ns)
         else:
             self._cand = [stamp_ns]

@@ -83,7 +83,8 @@ TOPICS: tuple[Topic, ...] = (
           'plant/driver -> estimator, controller: position = LVDT length [m], '
           'effort = Hall-effect force [N], stamp = sample time'),
     Topic(ACTUATOR_COMMANDS, 'sensor_msgs/msg/JointState', PUBLISH_QOS,
-          'controller -> plant/driver: effort = force command [N], stamp = the answered sample'),
+          'controller -> plant/driver: effort = force command [N], stamp = the answered sample, '
+          'frame_id = the fully qualified name of the command source (ownership)'),
     Topic(PLATFORM_STATE, 'sensor_msgs/msg/JointState', PUBLISH_QOS,
           'estimator -> controller: theta [rad], theta_dot [rad/s], stamp = source sample'),
     Topic(PLATFORM_POSE, 'geometry_msgs/msg/PoseStamped', PUBLISH_QOS,

@@ -69,6 +69,8 @@ HOW_TO_START = {
     'benchmark': ('cli',),
     'impedance_controller': ('node', 'impedance_controller', {}),
     'send_trajectory': ('cli',),
+    # with no configuration it idles (relays nothing)
+    'fault_injector': ('node', 'fault_injector', {}),
 }
 EXIT_TIMEOUT = 10.0
 

@@ -395,8 +395,10 @@ def test_hold_then_bad_references_and_states(ros_graph, params):
         h.send_state(ns, th, thd, names)
         if stamp != 29:
             bad_ns.append(ns)
-        h.wait_diag(lambda d, n=k + 1: rg.count(d, 'rejected_states') >= n,
-                    f'rejected_states = {k + 1}')
+        d = h.wait_diag(lambda d, n=k + 1: rg.count(d, 'rejected_states') >= n,
+                        f'rejected_states = {k + 1}')
+        # the first diagnostics after a rejection report it (WARN for that period)
+        assert d['_level'] == 1, d
     h.send_torque(T0_NS + 33 * DT_NS, [np.nan, 0.0, 0.0])
     h.wait_diag(lambda d: rg.count(d, 'rejected_torques') == 1, 'rejected_torques = 1')
     good = samples_range(33, 36)
@@ -408,6 +410,5 @@ def test_hold_then_bad_references_and_states(ros_graph, params):
     d = h.wait_diag(lambda d: rg.count(d, 'samples') >= 33, 'diagnostics samples = 33')
     assert rg.count(d, 'rejected_states') == 4
     assert rg.count(d, 'samples') == 33 and rg.count(d, 'torque_missing') == 0
-    assert d['_level'] == 1                     # WARN
     assert len(h.cmds.msgs) == 33 and not h.cmds.duplicates
     assert h.proc.alive()

@@ -48,7 +48,10 @@ def commanded(h, k):
 
 
 def rejected(h, n, what):
-    return h.wait_diag(lambda d: rg.count(d, 'implausible') >= n, what)
+    d = h.wait_diag(lambda d: rg.count(d, 'implausible') >= n, what)
+    # the first diagnostics after a rejection report it: WARN (or ERROR) for that period
+    assert d['_level'] >= 1, d
+    return d
 
 
 def test_implausible_inputs_are_not_commanded(ros_graph):
@@ -71,7 +74,6 @@ def test_implausible_inputs_are_not_commanded(ros_graph):
         assert ns not in h.cmds.by_stamp, f'a command for the implausible sample {ns}'
     d = h.wait_diag(lambda d: rg.count(d, 'samples') == 10 + 3 * len(cases), 'samples')
     assert rg.count(d, 'implausible') == len(cases)
-    assert d['_level'] >= 1
     assert h.proc.alive()
 
 

@@ -184,10 +184,24 @@ def node_help(node_factory, prog: str) -> str:
     module = inspect.getmodule(node_factory)
     prog = os.path.basename(prog or getattr(module, '__name__', 'node'))
     doc = inspect.getdoc(module) or ''
-    try:
-        params = declared_parameters(inspect.getsource(module), vars(module))
-    except (OSError, TypeError, SyntaxError):
-        params = []
+    # the node's module, and the modules of the stack's base classes it derives from (the
+    # hardware side declares most of its parameters in shoulder_sim.hardware_interface)
+    modules = [module]
+    if inspect.isclass(node_factory):
+        for cls in inspect.getmro(node_factory)[1:]:
+            m = inspect.getmodule(cls)
+            if m is not None and m.__name__.startswith('shoulder_') and m not in modules:
+                modules.append(m)
+    params, seen = [], set()
+    for m in modules:
+        try:
+            found = declared_parameters(inspect.getsource(m), vars(m))
+        except (OSError, TypeError, SyntaxError):
+            found = []
+        for entry in found:
+            if entry[0] not in seen:
+                seen.add(entry[0])
+                params.append(entry)
     params.append(('executor', "'events'", EXECUTOR_DESCRIPTION))
     lines = [f'usage: {prog} [-h] [--ros-args [-r __ns:=/NAMESPACE] [-p NAME:=VALUE ...] '
              f'[--params-file FILE] ...]', '', doc, '', 'parameters (set at start with -p NAME:=VALUE or '

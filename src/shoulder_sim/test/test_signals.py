@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -184,14 +185,41 @@ def test_sigterm_while_busy(ros_graph, name, record_property):
 
 
 @pytest.mark.integration
-def test_stop_all_escalates_to_sigkill(ros_graph):
-    """A node that cannot react (stopped) is removed by stop_all's SIGKILL step."""
+def test_stop_all_continues_a_stopped_node(ros_graph):
+    """A stopped node (SIGSTOP) gets SIGCONT with its SIGINT, so it exits cleanly (code 0)
+    instead of being killed: bringup's stop of a hung child lets it shut down."""
     child = start_node(ros_graph, 'fk_estimator')
     os.kill(child.pid, signal.SIGSTOP)
-    messages = assert_escalation_removes(child, 'fk_estimator')
-    assert child.returncode == -signal.SIGKILL
-    assert any('SIGINT' in m and 'escalating' in m for m in messages), messages
-    assert any('SIGTERM' in m and 'escalating' in m for m in messages), messages
+    assert_escalation_removes(child, 'fk_estimator')
+    assert child.returncode == 0
+
+
+def test_stop_all_escalates_to_sigkill(tmp_path):
+    """A process that ignores SIGINT and SIGTERM is removed by stop_all's SIGKILL step."""
+    ready = tmp_path / 'ready'
+    code = ('import signal, time, pathlib\n'
+            'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+            'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+            f'pathlib.Path({str(ready)!r}).write_text("x")\n'
+            'time.sleep(120)\n')
+    log = tmp_path / 'stubborn.log'
+    proc = subprocess.Popen([sys.executable, '-c', code], stdout=open(log, 'w'),
+                            stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not ready.exists():
+            assert time.monotonic() < deadline and proc.poll() is None, log.read_text()
+            time.sleep(0.02)
+        messages: list[str] = []
+        c = Child('stubborn', [sys.executable], str(log), proc=proc)
+        stop_all([c], log=messages.append)
+        assert proc.returncode == -signal.SIGKILL
+        assert any('SIGINT' in m and 'escalating' in m for m in messages), messages
+        assert any('SIGTERM' in m and 'escalating' in m for m in messages), messages
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 # ---------------------------------------------------------------------------- the checks can fail

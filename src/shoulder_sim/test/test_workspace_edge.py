@@ -1,9 +1,11 @@
 """The workspace edge through bringup (plant, estimator, controller, recorder; lockstep).
 
-* An overshooting step to (0.5, -0.5, 0.5) (inside the workspace, 1 ms to get there): the
-  estimator keeps estimating through the overshoot (a platform_state and a command for every
-  plant sample, nothing rejected), the controller limits the reference to the workspace minus
-  its margin and the platform settles there.
+* An overshooting step: the platform holds theta_x = 0.45 rad while a torque step pushes it
+  0.7 rad away; at the release the impedance's step response (zeta = 0.5: about 16 %
+  overshoot) carries it past the 0.524 rad edge. The estimator keeps estimating through the
+  overshoot (a platform_state and a command for every plant sample, nothing rejected), the
+  controller reports the edge and the platform settles back at its reference. (A reference
+  step itself is refused as too fast for the actuators: see test_reference_feasibility.)
 * An external torque that pushes theta_x towards the edge (250 N m generalized, ramped over
   0.8 s: the impedance alone would yield K_x^-1 250 = 0.79 rad, beyond the 0.524 rad edge):
   the compliance ramp at the edge keeps the platform inside.
@@ -50,29 +52,34 @@ def _levels(rec, suffix):
 
 def test_overshooting_step_does_not_blind(procs, tmp_path):
     lo, hi = load_parameters().angle_limits
-    sc = scenario(tmp_path / 'edge_step.yaml', duration=2.0,
-                  waypoints=[(0.0, (0, 0, 0)), (0.001, (0.5, -0.5, 0.5))], pulses=[])
+    hold = (0.45, 0.0, 0.0)
+    # a positive generalized tau_e drives theta negative (eq. 14): 220 N m pushes theta_x
+    # down by K_x^-1 220 = 0.70 rad; released at 2.5 s, the return overshoots past the edge
+    sc = scenario(tmp_path / 'edge_step.yaml', duration=4.0,
+                  waypoints=[(0.0, (0, 0, 0)), (1.0, hold)],
+                  pulses=[(1.5, 2.5, (220.0, 0.0, 0.0), 0.0)])
     rec = read_recording(str(run_bringup(procs, tmp_path, sc) / 'recording.mcap'))
     a = topic_arrays(rec)
     n = len(a['true_state']['t'])
-    assert n == 2001
+    assert n == 4001
+    theta = a['true_state']['position']
+    assert theta[:, 0].max() > hi               # the overshoot did leave the workspace
     # never blind: every sample estimated and commanded
     assert len(a['platform_state']['t']) == n
     assert len(a['actuator_commands']['t']) == n
-    theta = a['true_state']['position']
-    limited = np.array([hi - MARGIN, lo + MARGIN, hi - MARGIN])
-    settled = a['true_state']['t'] > 1.5
-    assert np.allclose(theta[settled], limited, atol=2e-3), theta[settled][-1]
+    settled = a['true_state']['t'] > 3.6
+    assert np.allclose(theta[settled], hold, atol=3e-3), theta[settled][-1]
     est = diagnostic_statuses(rec, 'fk_estimator')
     assert est and int(est[-1]['values']['rejected']) == 0
-    assert max(_levels(rec, 'impedance_controller')) >= 1       # the edge was reported
+    assert max(_levels(rec, 'impedance_controller')) == 2       # outside the edge: ERROR
 
 
 def test_external_push_towards_the_edge_stays_inside(procs, tmp_path):
     lo, hi = load_parameters().angle_limits
     # a positive generalized tau_e drives theta negative (eq. 14): -250 pushes theta_x up
     sc = scenario(tmp_path / 'edge_push.yaml', duration=3.0,
-                  waypoints=[(0.0, (0, 0, 0))], pulses=[(0.2, 2.9, (-250.0, 0.0, 0.0), 0.8)])
+                  waypoints=[(0.0, (0, 0, 0)), (0.2, (0, 0, 0))],
+                  pulses=[(0.2, 2.9, (-250.0, 0.0, 0.0), 0.8)])
     rec = read_recording(str(run_bringup(procs, tmp_path, sc) / 'recording.mcap'))
     a = topic_arrays(rec)
     theta = a['true_state']['position']

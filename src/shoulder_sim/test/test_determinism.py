@@ -43,11 +43,9 @@ BUSY = 2                 # busy processes during the second run (the machine has
 # machine can stall a process that long. The test is about the controller, so the plant waits
 # longer here; the test still checks that no step was late.
 PLANT_COMMAND_TIMEOUT = 30.0
-# The recorder is outside the loop and may lag behind it on a loaded machine; bringup stops it
-# as soon as the plant has finished, and what it had not taken from its queues by then is not
-# in the recording (only at the end: the queues are deep enough for everything else). The
-# test compares every command that both recordings hold, which must be a gap-free run of
-# samples from 0 through at least the end of the torque pulse (MIN_COMPARED_S).
+# The recorder is outside the loop and may lag behind it on a loaded machine; bringup waits
+# for it to write its backlog once the plant has finished (bringup.drain_recorder), so each
+# recording holds the command of every sample the plant stepped on, gap-free from sample 0.
 MIN_COMPARED_S = 0.8
 
 
@@ -198,6 +196,8 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
         period = int(round(1e9 / RATE_HZ))
         assert np.array_equal(stamps, np.arange(len(stamps), dtype=np.int64) * period), \
             (name, stamps[:5], len(stamps))
+        assert len(stamps) >= int(plant['steps']), \
+            f'{name}: {len(stamps)} commands recorded for {plant["steps"]} plant steps'
         print(f'determinism: {name} run: {len(stamps)} commands recorded')
 
     (s0, e0, _), (s1, e1, _) = data['idle'], data['loaded']

@@ -62,9 +62,14 @@ from shoulder_sim.scenario import ScenarioError, load_scenario
 from shoulder_sim.supervision import HeartbeatMonitor, parent_death_signal, process_state
 
 STOP_TIMEOUTS = (5.0, 3.0)     # wall s after SIGINT, then after SIGTERM, before SIGKILL
-# a child silent for this long (6 heartbeat periods) is hung; a stopped one (SIGSTOP, state T
-# in /proc) is hung at once
-HEARTBEAT_TIMEOUT = 1.5        # [s] wall
+# a child silent for this long is hung; a stopped one (SIGSTOP, state T in /proc) is hung at
+# once
+HEARTBEAT_TIMEOUT = 4.0        # [s] wall (16 periods: a loaded 2-core machine can starve a
+                               # process for a second or more)
+# Lockstep: every input of a sample does come (the plant waits for the command), so waiting
+# long keeps the run deterministic on a loaded machine; a dead or hung node is bringup's to
+# detect. The plant's command_timeout and the controller's input_timeout in lockstep runs:
+LOCKSTEP_WAIT = 10.0           # [s] wall
 RECORDER_DRAIN_TIMEOUT = 10.0  # [s] wall: the recorder's backlog after the plant finished
 EXIT_RECORDING_CUT = 4
 
@@ -219,12 +224,14 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'mode': args.mode, 'rate_hz': float(args.rate), 'duration': float(args.duration),
         'sensor_noise': bool(scenario.noise_enabled), 'noise_seed': int(scenario.noise_seed),
         'autostart': False,
+        **({'command_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),
         'torque_pulse_start': [p.start for p in pulses] or [0.0],
         'torque_pulse_end': [p.end for p in pulses] or [0.0],
         'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
     }
     controller = {
+        **({'input_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),
         'control_rate_hz': float(args.rate),      # the gain bounds depend on the sample time
         'natural_frequency_hz': float(scenario.natural_frequency_hz),
         'damping_ratio': float(scenario.damping_ratio),

@@ -103,7 +103,7 @@ class HardwareInterface(LifecycleNode):
                                   float_range_=(1.0, 1.0e10))
         self.diag_rate = d(self, 'diagnostics_rate_hz', 1.0 / contract.HEARTBEAT_PERIOD,
                            'heartbeat: /diagnostics rate in every state [Hz], steady clock '
-                           '(bringup calls a node silent for 1.5 s hung)',
+                           '(bringup calls a node silent for its --heartbeat-timeout, 4 s, hung)',
                            float_range_=(1.0, 100.0))
         self.inject = d(self, 'inject_hardware_fault', '',
                         'validation only: make read() raise (read_raises), return NaN '

@@ -48,6 +48,7 @@ setup(
             'report = shoulder_sim.report:main',
             'recorder = shoulder_sim.recorder_node:main',
             'fault_injector = shoulder_sim.fault_injector:main',
+            'bench = shoulder_sim.bench:main',
         ],
     },
 )

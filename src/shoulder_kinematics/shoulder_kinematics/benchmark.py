@@ -50,27 +50,16 @@ def _load(path: str | None):
             'or pass --params FILE') from exc
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog='benchmark', description='Time IK, Jacobian, FK and the dynamics model.')
-    parser.add_argument('--repeat', type=int, default=30, metavar='N',
-                        help='number of timed batches (default 30)')
-    parser.add_argument('--calls', type=int, default=2000, metavar='N',
-                        help='calls per batch (default 2000; the batched IK uses N/100)')
-    parser.add_argument('--params', metavar='FILE', default=None,
-                        help='parameters YAML (default: the installed hydraulic_shoulder.yaml)')
-    parser.add_argument('--seed', type=int, default=1, help='random seed of the inputs')
-    args = parser.parse_args(argv)
-    if args.repeat < 1 or args.calls < 1:
-        parser.error('--repeat and --calls must be positive')
-    try:
-        params = _load(args.params)
-    except ParameterError as exc:
-        parser.exit(2, f'{parser.prog}: error: {exc}\n')
+def library_costs(params, calls: int = 2000, repeat: int = 30, seed: int = 1) -> dict:
+    """Per-call times of the hot library functions (what `main` prints; `bench` reuses it).
 
+    Returns {'rows': [(name, median_us, p90_us), ...], 'batch_whole_us': (median, p90) of one
+    lengths_batch call, 'fk_iterations': mean Gauss-Newton iterations, 'noise_m': length
+    noise RMS used for the refined FK}.
+    """
     kin = ShoulderKinematics(params)
     dyn = ShoulderDynamics(params, kin)
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(seed)
     lo, hi = params.angle_limits
     pool = 256
     # 5 % inside the limits so that 10 um noise cannot push FK outside the workspace
@@ -89,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     iterations = [kin.forward(l).iterations for l in noisy]
 
-    calls, rep = args.calls, args.repeat
+    rep = repeat
     batch_calls = max(1, calls // 100)
     rows = [
         ('IK lengths (1 orientation)',
@@ -110,6 +99,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     med_b, p90_b = _time_per_call(lambda i: kin.lengths_batch(batch), batch_calls, rep)
     rows[1] = (rows[1][0], (med_b / BATCH_ORIENTATIONS, p90_b / BATCH_ORIENTATIONS))
 
+    return {'rows': [(name, med, p90) for name, (med, p90) in rows],
+            'batch_whole_us': (med_b, p90_b), 'batch_calls': batch_calls,
+            'fk_iterations': statistics.fmean(iterations), 'noise_m': noise}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='benchmark', description='Time IK, Jacobian, FK and the dynamics model.')
+    parser.add_argument('--repeat', type=int, default=30, metavar='N',
+                        help='number of timed batches (default 30)')
+    parser.add_argument('--calls', type=int, default=2000, metavar='N',
+                        help='calls per batch (default 2000; the batched IK uses N/100)')
+    parser.add_argument('--params', metavar='FILE', default=None,
+                        help='parameters YAML (default: the installed hydraulic_shoulder.yaml)')
+    parser.add_argument('--seed', type=int, default=1, help='random seed of the inputs')
+    args = parser.parse_args(argv)
+    if args.repeat < 1 or args.calls < 1:
+        parser.error('--repeat and --calls must be positive')
+    try:
+        params = _load(args.params)
+    except ParameterError as exc:
+        parser.exit(2, f'{parser.prog}: error: {exc}\n')
+
+    costs = library_costs(params, args.calls, args.repeat, args.seed)
+    rows = [(name, (med, p90)) for name, med, p90 in costs['rows']]
+    med_b, p90_b = costs['batch_whole_us']
+    rep, calls, batch_calls = args.repeat, args.calls, costs['batch_calls']
+    noise = costs['noise_m']
     print(f'parameters: {params.source_file}')
     print(f'{rep} batches of {calls} calls ({batch_calls} for the batched IK); per-call time '
           'in us')
@@ -117,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, (med, p90) in rows:
         print(f'{name:52s} {med:9.2f} {p90:9.2f}')
     print(f'{"IK lengths_batch, whole call":52s} {med_b:9.2f} {p90_b:9.2f}')
-    print(f'FK refined: mean Gauss-Newton iterations {statistics.fmean(iterations):.3f} '
+    print(f'FK refined: mean Gauss-Newton iterations {costs["fk_iterations"]:.3f} '
           f'(noise {noise * 1e6:.1f} um RMS)')
     fk = dict(rows)['FK refined (10 um noise)'][0]
     model = dict(rows)['dynamics model() (M, V, G)'][0]

@@ -140,7 +140,10 @@ class HardwareInterface(LifecycleNode):
         self.last_refusal = ''
         self.reported_fault = None
         self.safe_at_samples = ''
-        self.counts = {'steps': 0, 'commands': 0, 'late': 0, 'rejected': 0}
+        # answered: commands carrying the stamp of a sample published here; answered_in_period:
+        # of those, received less than one period after the sample's publication (bench)
+        self.counts = {'steps': 0, 'commands': 0, 'late': 0, 'rejected': 0, 'answered': 0,
+                       'answered_in_period': 0}
 
         self.pub_states = self.create_publisher(JointState, contract.ACTUATOR_STATES, ri.PUBLISH_QOS)
         self.pub_torque = self.create_publisher(WrenchStamped, contract.EXTERNAL_TORQUE, ri.PUBLISH_QOS)
@@ -430,7 +433,10 @@ class HardwareInterface(LifecycleNode):
         stamp_ns = contract.stamp_to_ns(msg.header.stamp)
         sent = self.publish_wall.get(stamp_ns)
         if sent is not None:
-            self.latencies.append(time.monotonic() - sent)
+            latency = time.monotonic() - sent
+            self.latencies.append(latency)
+            self.counts['answered'] += 1
+            self.counts['answered_in_period'] += latency < self.dt
             if len(self.latencies) > 5000:
                 del self.latencies[:2500]
         try:
@@ -520,6 +526,8 @@ class HardwareInterface(LifecycleNode):
         values.update({
             'latency_median_ms': f'{np.percentile(lat, 50) * 1e3:.3f}' if lat.size else '',
             'latency_p90_ms': f'{np.percentile(lat, 90) * 1e3:.3f}' if lat.size else '',
+            'latency_p99_ms': f'{np.percentile(lat, 99) * 1e3:.3f}' if lat.size else '',
+            'latency_max_ms': f'{lat.max() * 1e3:.3f}' if lat.size else '',
             'halted': self.halted,
             'hardware_error': self.hardware_error,
         })

@@ -228,7 +228,7 @@ def plant_figures(p: dict) -> dict:
                'steps_per_s': p['steps'] / p['wall_time'] if p.get('wall_time') else None,
                'real_time_factor': p.get('real_time_factor'),
                'loop_rate_hz': p.get('loop_rate_hz'), 'late': p.get('late'),
-               'samples': samples,
+               'samples': samples, 'safe_state_entries': p.get('guard_safe_entries'),
                'answered': p['answered'] / samples if samples and 'answered' in p else None,
                'in_period': (p['answered_in_period'] / samples
                              if samples and 'answered_in_period' in p else None)}
@@ -381,6 +381,7 @@ def main(argv=None) -> int:
                 'rate_hz': rate, 'duration': dur_rt,
                 'achieved_hz': collect(runs, 'loop_rate_hz'),
                 'answered': collect(runs, 'answered'), 'in_period': collect(runs, 'in_period'),
+                'safe_state_entries': collect(runs, 'safe_state_entries'),
                 **{f'latency_{q}_ms': collect(runs, f'latency_{q}_ms')
                    for q in ('median', 'p90', 'p99', 'max')},
                 'cpu_share': {n: summary([r['cpu_share'].get(n) for r in good])
@@ -406,9 +407,9 @@ def main(argv=None) -> int:
         lengths = (1.0, 2.0) if a.quick else (5.0, 10.0, 20.0)
         res['scaling'] = {'length': [], 'shoulders': []}
         for d in lengths:
-            runs = [run_bringup(work, f'length_{d:g}_{i}', ['--mode', 'lockstep', '--duration',
-                                                            str(d), '--no-record'])
-                    for i in range(rep)]
+            # one run per length (the lengths themselves are the repetition: cost linear?)
+            runs = [run_bringup(work, f'length_{d:g}', ['--mode', 'lockstep', '--duration',
+                                                         str(d), '--no-record'])]
             res['scaling']['length'].append({
                 'duration': d, 'wall_time': collect(runs, 'wall_time'),
                 'wall_per_sim_s': summary([r['wall_time'] / d for r in runs
@@ -429,8 +430,11 @@ def main(argv=None) -> int:
     if a.netns:
         from shoulder_sim import bench_netns
         runs = [bench_netns.realtime_across(work, 500, dur_rt) for _ in range(rep)]
-        res['netns'] = {'rate_hz': 500, 'duration': dur_rt,
+        res['netns'] = {'rate_hz': 500, 'duration': max(dur_rt, bench_netns.SCENARIO['duration']),
+                        'achieved_hz': collect(runs, 'loop_rate_hz'),
                         'answered': collect(runs, 'answered'),
+                        'in_period': collect(runs, 'in_period'),
+                        'safe_state_entries': collect(runs, 'safe_state_entries'),
                         **{f'latency_{q}_ms': collect(runs, f'latency_{q}_ms')
                            for q in ('median', 'p90', 'p99', 'max')},
                         'errors': errors(runs)}
@@ -517,6 +521,7 @@ def table(r: dict) -> str:
         rows.append((f'  latency median / p99 / max [ms]',
                      ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
                                                            'latency_p99_ms', 'latency_max_ms'))))
+        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
         rows.append(('  CPU share per process', ', '.join(
             f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items() if s['median'] is not None)))
     if 'inprocess' in r:
@@ -534,13 +539,18 @@ def table(r: dict) -> str:
                      fmt(x['steps_per_s_each'])))
     if 'netns' in r:
         x = r['netns']
-        rows.append(('two namespaces (veth), 500 Hz: answered',
-                     fmt(x['answered'], '', 3)))
-        rows.append(('  latency median / p99 [ms]', f'{fmt(x["latency_median_ms"], "", 2)} / '
-                                                    f'{fmt(x["latency_p99_ms"], "", 2)}'))
-    for section in ('lockstep', 'realtime'):
-        for key, x in r.get(section, {}).items():
-            for e in x.get('errors', []):
+        rows.append(('two netns (veth, UDP), realtime 500 Hz: samples/s',
+                     fmt(x['achieved_hz'], '')))
+        rows.append(('  answered with their stamp / before next sample',
+                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
+        rows.append(('  latency median / p99 / max [ms]',
+                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
+                                                           'latency_p99_ms', 'latency_max_ms'))))
+        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
+    for section in ('lockstep', 'realtime', 'netns'):
+        items = r.get(section, {})
+        for key, x in ({'': items}.items() if section == 'netns' else items.items()):
+            for e in x.get('errors', []) if isinstance(x, dict) else []:
                 rows.append((f'ERROR {section} {key}', e[:80]))
     w = max(len(a) for a, _ in rows)
     return '\n'.join(f'| {a:<{w}} | {b} |' for a, b in rows)

@@ -67,6 +67,7 @@ HOW_TO_START = {
     'driver_template': ('node', 'driver', {'rate_hz': 10.0}),
     'fk_estimator': ('node', 'fk_estimator', {}),
     'benchmark': ('cli',),
+    'bench': ('cli',),
     'impedance_controller': ('node', 'impedance_controller', {}),
     'send_trajectory': ('cli',),
     # with no configuration it idles (relays nothing)

@@ -57,12 +57,15 @@ def test_loop_closes_and_contact_response_holds_across_two_namespaces(across):
 
     rec = read_recording(f'{across["output_dir"]}/recording.mcap')
     arrays = topic_arrays(rec)
-    states = arrays['actuator_states']['stamp_ns']
-    commands = arrays['actuator_commands']['stamp_ns']
-    assert len(states) > 0
-    assert np.isin(states, commands).all(), 'a recorded sample without its command'
-    for key in ('platform_state', 'external_torque', 'impedance_error', 'impedance_residual'):
-        assert np.isin(states, arrays[key]['stamp_ns']).all(), f'{key} misses samples'
+    # every recorded sample has its estimate, torque, command, error and residual; the newest
+    # sample is excused: bringup stops the recorder as soon as the plant reports the end, which
+    # can come before the recorder has the answer to the final sample
+    states = np.sort(arrays['actuator_states']['stamp_ns'])[:-1]
+    assert len(states) > 0.9 * plant['steps']
+    for key in ('actuator_commands', 'platform_state', 'external_torque', 'impedance_error',
+                'impedance_residual'):
+        missing = states[~np.isin(states, arrays[key]['stamp_ns'])]
+        assert missing.size == 0, f'{key}: no message for samples {missing[:5] * 1e-9} s'
 
     scenario = load_scenario(across['scenario_file'])
     analysis = analyse(arrays, scenario)

@@ -389,12 +389,14 @@ def main(argv=None) -> int:
                 'errors': errors(runs)}
             r_ = res['realtime'][str(rate)]
             log(f'realtime {rate} Hz: {fmt(r_["achieved_hz"], " Hz")}, answered '
-                f'{fmt(r_["answered"], "", 3)}, latency median {fmt(r_["latency_median_ms"], " ms", 2)}')
+                f'{fmt(r_["answered"], "", 3)}, latency median '
+                f'{fmt(r_["latency_median_ms"], " ms", 2)}')
 
     if 'inprocess' in sections:
         runs = [in_process_steps(dur_lock) for _ in range(rep)]
         s = collect(runs, 'steps_per_s')
-        res['inprocess'] = {'steps_per_s': s, 'real_time_factor': collect(runs, 'real_time_factor'),
+        res['inprocess'] = {'steps_per_s': s,
+                            'real_time_factor': collect(runs, 'real_time_factor'),
                             'ratio_to_ring': s['median'] / floor if floor else None,
                             'duration': dur_lock}
         log(f'in process: {fmt(s, " steps/s")}')
@@ -425,7 +427,8 @@ def main(argv=None) -> int:
                 per += [r['steps_per_s'] for r in rs if 'error' not in r]
             res['scaling']['shoulders'].append({'shoulders': n, 'steps_per_s_each': summary(per),
                                                 'errors': errs})
-            log(f'{n} shoulder(s): {fmt(res["scaling"]["shoulders"][-1]["steps_per_s_each"], " steps/s each")}')
+            each = res['scaling']['shoulders'][-1]['steps_per_s_each']
+            log(f'{n} shoulder(s): {fmt(each, " steps/s each")}')
 
     if a.netns:
         from shoulder_sim import bench_netns
@@ -523,11 +526,13 @@ def table(r: dict) -> str:
                                                            'latency_p99_ms', 'latency_max_ms'))))
         rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
         rows.append(('  CPU share per process', ', '.join(
-            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items() if s['median'] is not None)))
+            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
+            if s['median'] is not None)))
     if 'inprocess' in r:
         x = r['inprocess']
         ratio = f', {x["ratio_to_ring"]:.2f} x ring' if x.get('ratio_to_ring') else ''
-        rows.append(('same loop in one process, no DDS', fmt(x['steps_per_s'], ' steps/s') + ratio))
+        rows.append(('same loop in one process, no DDS',
+                     fmt(x['steps_per_s'], ' steps/s') + ratio))
     for x in r.get('library', []):
         rows.append((f'  {x["name"]}', f'{x["median_us"]:.2f} us'))
     sc = r.get('scaling', {})

@@ -34,7 +34,8 @@ SCENARIO = {
                    '(steady error K_D^-1 tau_e); used across two network namespaces.',
     'duration': 6.0,
     'control_rate_hz': 500.0,
-    'reference': {'waypoints': [{'time': 0.0, 'position': [0.0, 0.0, 0.0]}]},
+    'reference': {'waypoints': [{'time': 0.0, 'position': [0.0, 0.0, 0.0]},
+                                {'time': 0.5, 'position': [0.0, 0.0, 0.0]}]},   # a hold
     'external_torque': {'pulses': [{'start': 2.0, 'end': 5.0, 'torque': [10.0, 5.0, 5.0]}]},
     'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
                   'desired_inertia': [0.5, 0.5, 0.1]},
@@ -144,7 +145,7 @@ def run_across(workdir: str, rate: float = 500.0, duration: float | None = None,
                     stdin=subprocess.DEVNULL, start_new_session=True))
                 procs.append(subprocess.Popen(
                     ['ip', 'netns', 'exec', ns_b, executable('shoulder_sim', 'bringup'),
-                     '--no-plant', '--scenario', scenario_file, '--no-report',
+                     '--no-plant', '--send-reference', '--scenario', scenario_file,
                      '--mode', mode, '--rate', str(rate), '--duration', str(scenario.duration),
                      '--output-dir', out, '--connect-timeout', '60'],
                     env=link_env(domain, addr_a), stdout=blog, stderr=subprocess.STDOUT,

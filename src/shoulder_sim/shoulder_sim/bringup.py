@@ -615,8 +615,10 @@ def run(argv=None) -> int:
                 if stop_requested:
                     raise KeyboardInterrupt
                 check_children(monitor, children, args.namespace)
-            # a reference sent before the first sample is 'pending' until that sample
-            verdict = monitor.wait_verdict(ref_id, 10.0, final=args.no_plant, check=check)
+            # a reference sent before the first sample is 'pending' until that sample (a
+            # driver may start sampling only later: supervise() watches for a refusal)
+            monitor.ref_id = ref_id
+            verdict = monitor.wait_verdict(ref_id, 10.0, final=False, check=check)
             print(f'bringup: controller: {verdict.get("verdict")}: {verdict["_message"]}',
                   flush=True)
         if not args.no_plant:
@@ -730,6 +732,10 @@ def supervise(monitor, children, args, stop_requested, out, scenario, env, t_wal
         except ChildFault as fault:
             make_hardware_safe(monitor, children, args, fault)
             raise
+        v = monitor.verdicts.get(getattr(monitor, 'ref_id', None) or '', {})
+        if v.get('verdict') == 'refused':
+            raise BringupError(f"the controller refused the scenario's reference: "
+                               f'{v["_message"]}')
         rec = monitor.diag.get(rec_key, {})
         if rec.get('recording_cut') == 'True' and not cut_reported:
             cut_reported = True

@@ -43,7 +43,6 @@ is interrupted.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import math
 import os
@@ -59,7 +58,8 @@ import yaml
 
 from shoulder_kinematics import contract
 from shoulder_sim.scenario import ScenarioError, load_scenario
-from shoulder_sim.supervision import HeartbeatMonitor, parent_death_signal, process_state
+from shoulder_sim.supervision import (HeartbeatMonitor, lock_free_domain, parent_death_signal,
+                                      process_state)
 
 STOP_TIMEOUTS = (5.0, 3.0)     # wall s after SIGINT, then after SIGTERM, before SIGKILL
 # a child silent for this long is hung; a stopped one (SIGSTOP, state T in /proc) is hung at
@@ -92,17 +92,9 @@ def allocate_domain_id(candidates=DOMAIN_RANGE, lock_dir: str = DOMAIN_LOCK_DIR)
     the pid, whose lock file this process can flock exclusively. The id is reserved until the
     file is closed (or the process ends)."""
     ids = list(candidates)
-    os.makedirs(lock_dir, exist_ok=True)
-    start = (os.getpid() * 7919) % len(ids)
-    for i in range(len(ids)):
-        domain = ids[(start + i) % len(ids)]
-        fh = open(os.path.join(lock_dir, f'{domain}.lock'), 'a')
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return domain, fh
+    found = lock_free_domain(ids, lock_dir, (os.getpid() * 7919) % len(ids))
+    if found is not None:
+        return found
     raise BringupError(f'no free ROS_DOMAIN_ID in {ids[0]}..{ids[-1]} (all locked in '
                        f'{lock_dir}); pass --domain-id N')
 

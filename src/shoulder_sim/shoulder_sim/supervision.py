@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import fcntl
 import os
 import signal
 
@@ -86,3 +87,22 @@ class HeartbeatMonitor:
     def overdue(self, now: float) -> list[tuple[str, float]]:
         """(name, seconds since its last heartbeat) of every node silent beyond the timeout."""
         return sorted((n, now - t) for n, t in self._last.items() if now - t > self.timeout)
+
+
+def lock_free_domain(candidates, lock_dir: str, start: int = 0):
+    """(domain id, open lock file) of the first of `candidates`, from index `start` on, whose
+    <lock_dir>/<id>.lock this process can flock exclusively; None when all are held. The id is
+    reserved until the file is closed (or the process ends). bringup and the test helpers
+    share the lock directory, so a run and a test never take the same domain."""
+    ids = list(candidates)
+    os.makedirs(lock_dir, exist_ok=True)
+    for i in range(len(ids)):
+        domain = ids[(start + i) % len(ids)]
+        fh = open(os.path.join(lock_dir, f'{domain}.lock'), 'a')
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    return None

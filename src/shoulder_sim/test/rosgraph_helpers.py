@@ -32,7 +32,6 @@ get_subscription_count() is the exact criterion.
 """
 from __future__ import annotations
 
-import fcntl
 import itertools
 import math
 import os
@@ -122,19 +121,13 @@ def allocate_domain_id():
     on <tmp>/shoulder_test_domains/<id>.lock skips ids another process of this test suite
     holds right now.
     """
+    from shoulder_sim.supervision import lock_free_domain
     domains = allowed_domains()
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
     n = len(domains)
-    start = (os.getpid() * 7919 + next(_domain_counter) * 37) % n
-    for i in range(n):
-        domain = domains[(start + i) % n]
-        fh = open(_LOCK_DIR / f'{domain}.lock', 'a')
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return domain, fh
+    found = lock_free_domain(domains, str(_LOCK_DIR),
+                             (os.getpid() * 7919 + next(_domain_counter) * 37) % n)
+    if found is not None:
+        return found
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {domains[0]}..{domains[-1]} (all {n} are '
                        f'held by other test processes; widen {DOMAINS_ENV})')
 

@@ -52,7 +52,8 @@ def test_loop_closes_and_contact_response_holds_across_two_namespaces(across):
     # the loop closed over the link: every sample answered by a command with its stamp, no
     # safe state
     assert plant['steps'] > 0
-    assert plant['answered'] == plant['steps']
+    # (the newest sample, published after the last step, may be answered before the stop too)
+    assert plant['steps'] <= plant['answered'] <= plant['steps'] + 1
     assert plant['guard_safe_entries'] == 0
 
     rec = read_recording(f'{across["output_dir"]}/recording.mcap')

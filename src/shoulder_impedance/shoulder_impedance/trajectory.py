@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from shoulder_kinematics.rotation import AXES
 
 
 class TrajectoryError(ValueError):
@@ -66,7 +67,7 @@ class CubicTrajectory:
                         ts.append(t0 + s.real * h)
         for t in sorted(ts):
             th = self.sample(t).position
-            for name, x in zip(('theta_x', 'theta_y', 'theta_z'), th):
+            for name, x in zip(AXES, th):
                 if not lo <= x <= hi:
                     raise TrajectoryError(
                         f'reference leaves the workspace: {name} = {x:.4g} rad at t = {t:.4g} s '

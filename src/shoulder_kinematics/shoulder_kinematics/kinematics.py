@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shoulder_description import ShoulderParameters
-from shoulder_kinematics.rotation import rotation_entries
+from shoulder_kinematics.rotation import rotation_entries, AXES
 
 
 class KinematicsError(ValueError):
@@ -211,7 +211,7 @@ class ShoulderKinematics:
     def _check_workspace(self, theta, what: str):
         lo, hi = self.angle_limits
         tol = self.workspace_tolerance
-        for name, t in zip(('theta_x', 'theta_y', 'theta_z'), theta):
+        for name, t in zip(AXES, theta):
             if not (lo - tol <= t <= hi + tol):
                 raise OutsideWorkspaceError(
                     f'{what}: {name} = {t:.6g} rad is outside the workspace '

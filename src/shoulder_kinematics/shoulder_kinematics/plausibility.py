@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shoulder_kinematics.dynamics import ShoulderDynamics
+from shoulder_kinematics.rotation import AXES, generalized_from_base_torque
 
 RESIDUAL_FLOOR = 1e-9        # [m] the FK's numerical floor (its rounding is < 1e-13 m)
 GRID_POINTS = 9              # per axis, for the maxima over the estimation box
@@ -149,22 +150,24 @@ class PlausibilityChecks:
     # -- orientation and its rates --------------------------------------------------------
     def orientation(self, theta):
         lo, hi = self.bounds.estimation_limits
-        for name, t in zip(('theta_x', 'theta_y', 'theta_z'), theta):
+        for name, t in zip(AXES, theta):
             if not lo <= t <= hi:
                 raise ImplausibleError(f'{name} = {t:.4g} rad is outside the estimator range '
                                        f'[{lo:.4g}, {hi:.4g}] rad')
 
     def velocity(self, theta_dot):
-        for name, v, vmax in zip(('theta_x', 'theta_y', 'theta_z'), theta_dot,
+        for name, v, vmax in zip(AXES, theta_dot,
                                  self.bounds.max_velocity):
             if abs(v) > vmax:
                 raise ImplausibleError(
                     f'{name} rate {v:.4g} rad/s exceeds {vmax:.4g} rad/s (the fastest the '
                     f'actuators can drive the platform across the workspace)')
 
-    def torque_capacity(self, theta) -> np.ndarray:
-        """Per generalized axis: sum_j |J_ji| F_max [N m]."""
-        return np.abs(self.kin.jacobian_theta(theta)).sum(axis=0) * self.fmax
+    def torque_capacity(self, theta, jacobian=None) -> np.ndarray:
+        """Per generalized axis: sum_j |J_ji| F_max [N m] (J = dl/dtheta at theta, or the
+        one given)."""
+        j = self.kin.jacobian_theta(theta) if jacobian is None else jacobian
+        return np.abs(j).sum(axis=0) * self.fmax
 
     def acceleration(self, theta, theta_dot, theta_ddot, length_accel_sigma: float):
         """M theta_ddot + V + G within capacity + external bound + k sigma of the noise.
@@ -175,9 +178,8 @@ class PlausibilityChecks:
         m, v, g = self.dynamics.model(theta, np.asarray(theta_dot, float))
         implied = m @ np.asarray(theta_ddot, float) + v + g
         j = self.kin.jacobian_theta(theta)
-        cap = np.abs(j).sum(axis=0) * self.fmax
+        cap = self.torque_capacity(theta, j)
         # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
-        from shoulder_kinematics.rotation import generalized_from_base_torque
         e = np.array([generalized_from_base_torque(theta, c) for c in np.eye(3)])  # rows E^T e_c
         ext = np.abs(e).T @ self.bounds.max_base_torque
         jinv = np.linalg.pinv(j)                                     # 3x4 least squares

@@ -51,6 +51,8 @@ import time
 
 import numpy as np
 
+from shoulder_kinematics import contract
+
 PID_LINE = re.compile(r'started (\S+) \(pid (\d+)\)')
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
@@ -289,7 +291,7 @@ def in_process_steps(duration: float, rate: float = 1000.0) -> dict:
             'real_time_factor': duration / wall}
 
 
-JOINTS = ('theta_x', 'theta_y', 'theta_z')
+JOINTS = contract.JOINT_NAMES
 
 
 # ------------------------------------------------------------------ (5) library

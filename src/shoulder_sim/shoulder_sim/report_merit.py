@@ -75,7 +75,7 @@ ANALYSIS = {
     'unloaded_axis_fraction': 1e-3,     # |tau_bar_i| below this x max |tau_bar|: axis unloaded
     'initial_slope_window_s': INITIAL_SLOPE_WINDOW_S,
 }
-AXES = ('theta_x', 'theta_y', 'theta_z')
+AXES = contract.JOINT_NAMES
 # topic_arrays keys, which are the contract's relative topic names
 REQUIRED_TOPICS = (contract.PLATFORM_STATE, contract.IMPEDANCE_ERROR, contract.IMPEDANCE_RESIDUAL)
 

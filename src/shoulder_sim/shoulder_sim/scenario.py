@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import yaml
+from shoulder_kinematics.rotation import AXES
 
 PACKAGE = 'shoulder_sim'
 
@@ -141,7 +142,7 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
         pos = _vec3(f'{key}.position', w['position'])
         if angle_limits is not None:
             lo, hi = angle_limits
-            for ax, x in zip(('theta_x', 'theta_y', 'theta_z'), pos):
+            for ax, x in zip(AXES, pos):
                 if not lo <= x <= hi:
                     raise ScenarioError(f'{key}.position: {ax} = {x} rad is outside the workspace '
                                         f'[{lo:.4f}, {hi:.4f}] rad')

@@ -457,10 +457,12 @@ def test_case4_malformed_command_gives_the_safe_state_not_zero_force(ros_graph, 
 @pytest.mark.parametrize('fault', ['read_raises', 'read_nan', 'write_raises'])
 def test_case5_hardware_read_write_faults(ros_graph, target, fault, f_hold):
     after = 1500                 # samples (3 s): well after the release
+    # the controller first: its start-up (imports, discovery) overlaps the hardware's, so it
+    # answers from the first samples and the release comes well before the injected fault
+    start_controller(ros_graph, f_hold)
     hw = Hardware(ros_graph, target, {'inject_hardware_fault': fault,
                                       'inject_after_samples': after,
                                       **torque_params(target, 1000.0)})
-    start_controller(ros_graph, f_hold)
     hw.wait_running()
     cause = 'hardware_read' if fault.startswith('read') else 'hardware_write'
     d = hw.wait_safe(cause, timeout=rg.STARTUP_TIMEOUT)

@@ -113,6 +113,28 @@ class ShoulderDynamics:
         return eb.T @ (self._i_c @ (body_rate_matrix_dot(theta, td) @ td)
                        + np.cross(wb, self._i_c @ wb))
 
+    def mass_matrix_dot(self, theta, theta_dot) -> np.ndarray:
+        """dM/dt along (theta, theta_dot): E_b_dot^T I_C E_b + E_b^T I_C E_b_dot [kg m^2/s]."""
+        eb = body_rate_matrix(theta)
+        ebd = body_rate_matrix_dot(theta, theta_dot)
+        a = ebd.T @ self._i_c @ eb
+        return a + a.T
+
+    def coriolis_transpose_term(self, theta, theta_dot) -> np.ndarray:
+        """C^T theta_dot = M_dot theta_dot - V [N m], for the momentum observer.
+
+        Any factorisation V = C theta_dot with M_dot = C + C^T (the skew-symmetry property)
+        gives the same C^T theta_dot = M_dot theta_dot - C theta_dot; with eq. 11 and V above
+        it is E_b_dot^T I_C omega_b - E_b^T (omega_b x I_C omega_b). It lets the momentum
+        p = M theta_dot be propagated without the acceleration:
+        p_dot = tau + C^T theta_dot - G - tau_e (from eq. 14).
+        """
+        eb = body_rate_matrix(theta)
+        td = np.asarray(theta_dot, dtype=float)
+        wb = eb @ td
+        iw = self._i_c @ wb
+        return body_rate_matrix_dot(theta, td).T @ iw - eb.T @ np.cross(wb, iw)
+
     def gravity(self, theta) -> np.ndarray:
         """G(theta) = dU/dtheta [N m]."""
         return self._gravity_torque(theta, body_rate_matrix(theta))

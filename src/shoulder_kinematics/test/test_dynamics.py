@@ -230,6 +230,29 @@ def test_mdot_minus_2c_is_skew_and_c_reproduces_v(case):
             assert abs(td @ (0.5 * mdot @ td - v)) / (np.linalg.norm(mdot) * (td @ td)) < 1e-7
 
 
+def test_mass_matrix_dot_is_the_derivative_along_the_motion(case):
+    _, dyn = case
+    worst = 0.0
+    for t, td in SAMPLES:
+        mdot_fd = (dyn.mass_matrix(t + H * td) - dyn.mass_matrix(t - H * td)) / (2 * H)
+        mdot = dyn.mass_matrix_dot(t, td)
+        worst = max(worst, np.linalg.norm(mdot - mdot_fd) / (np.linalg.norm(mdot_fd) + 1e-12))
+    # central differences: truncation O(H^2), rounding O(eps / H) ~ 1e-10 relative
+    assert worst < 1e-7, worst
+
+
+def test_coriolis_transpose_term_is_c_transpose_theta_dot(case):
+    """C^T td from the Christoffel C (built from finite differences of M), and M_dot td - V."""
+    _, dyn = case
+    for t, td in SAMPLES[:100]:
+        c = _christoffel_c(_dm_fd(dyn.mass_matrix, t), td)
+        term = dyn.coriolis_transpose_term(t, td)
+        ref = c.T @ td
+        assert np.linalg.norm(term - ref) / max(np.linalg.norm(ref), 1e-12) < 1e-7
+        np.testing.assert_allclose(term, dyn.mass_matrix_dot(t, td) @ td - dyn.coriolis(t, td),
+                                   rtol=1e-12, atol=1e-13 * (1.0 + td @ td))
+
+
 # ----------------------------------------------------------------------------- gravity
 def test_gravity_is_gradient_of_potential(case):
     p, dyn = case

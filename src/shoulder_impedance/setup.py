@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'impedance_controller = shoulder_impedance.controller_node:main',
+            'control_pipeline = shoulder_impedance.control_pipeline:main',
             'send_trajectory = shoulder_impedance.send_trajectory:main',
         ],
     },

@@ -203,6 +203,7 @@ def node_help(node_factory, prog: str) -> str:
                 seen.add(entry[0])
                 params.append(entry)
     params.append(('executor', "'events'", EXECUTOR_DESCRIPTION))
+    params += list(SCHEDULING_PARAMETERS)
     lines = [f'usage: {prog} [-h] [--ros-args [-r __ns:=/NAMESPACE] [-p NAME:=VALUE ...] '
              f'[--params-file FILE] ...]', '', doc, '', 'parameters (set at start with -p NAME:=VALUE or '
              '--params-file FILE; read from the source):']
@@ -368,6 +369,31 @@ def check_parameter_overrides(node, argv) -> tuple[list[tuple[str, str]], bool]:
     return out, fatal
 
 
+SCHEDULING_PARAMETERS = (
+    ('sched_priority', '0', 'realtime scheduling of the whole process (every thread, also '
+     "Fast DDS's): SCHED_FIFO priority 1..98, 0 = normal scheduling. Needs root or "
+     'CAP_SYS_NICE; if it cannot be set the node refuses to start (exit code 2)'),
+    ('cpu_affinity', '[-1]', 'CPUs the process may run on, e.g. [1]; [-1] = any CPU (unchanged)'),
+    ('nice', '0', 'niceness of the process under normal scheduling, -20..19 (e.g. 10 for the '
+     'recorder so that it yields to the loop); 0 = unchanged; excludes sched_priority'),
+)
+
+
+def declare_scheduling(node):
+    """Declare the scheduling parameters on node; returns a scheduling.Scheduling."""
+    from shoulder_kinematics.scheduling import MAX_PRIORITY, Scheduling, SchedulingError
+    desc = {n: d for n, _, d in SCHEDULING_PARAMETERS}
+    prio = declare(node, 'sched_priority', 0, desc['sched_priority'],
+                   int_range_=(0, MAX_PRIORITY))
+    cpus = declare(node, 'cpu_affinity', [-1], desc['cpu_affinity'])
+    nice = declare(node, 'nice', 0, desc['nice'], int_range_=(-20, 19))
+    cpus = tuple(int(c) for c in cpus if int(c) >= 0)
+    try:
+        return Scheduling(int(prio), cpus, int(nice))
+    except SchedulingError as exc:
+        raise fatal(node, f'refusing to start: {exc}') from None
+
+
 def run_node(node_factory, argv=None):
     """rclpy boilerplate shared by every node executable.
 
@@ -375,12 +401,16 @@ def run_node(node_factory, argv=None):
       rclpy;
     * rclpy.init with ros_arguments(argv): the node runs in contract.DEFAULT_NAMESPACE unless
       the user remaps `__ns`; unparsable ROS arguments: message, return 2;
-    * build the node with node_factory(), declare `executor` (events | single_threaded),
-      check the parameters it was given (check_parameter_overrides: unknown names, params
-      files that do not apply; exit 2 when fatal) and spin until SIGINT/SIGTERM (logged as `stopped (SIGINT)`) or shutdown;
-    * always call node.close() if the node has one (e.g. the recorder closes its file), then
-      destroy the node and shut rclpy down.
-    Returns the exit code: 0 after a normal stop, the code of a SystemExit raised by the node
+    * build the node with node_factory() (or several nodes, node_factory a list of factories:
+      separate nodes, one process, one executor, as a component container runs them), declare
+      `executor` (events | single_threaded) and the scheduling parameters (`sched_priority`,
+      `cpu_affinity`, `nice`; shoulder_kinematics.scheduling), check the parameters each node
+      was given (check_parameter_overrides: unknown names, params files that do not apply;
+      exit 2 when fatal), apply the scheduling to the process (exit 2 if it cannot be
+      applied), and spin until SIGINT/SIGTERM (logged as `stopped (SIGINT)`) or shutdown;
+    * always call node.close() if a node has one (e.g. the recorder closes its file), then
+      destroy the nodes and shut rclpy down.
+    Returns the exit code: 0 after a normal stop, the code of a SystemExit raised by a node
     (ri.fatal: 2), 1 for any other exception (printed).
     """
     import sys
@@ -389,12 +419,15 @@ def run_node(node_factory, argv=None):
     import threading
 
     argv = list(sys.argv if argv is None else argv)
+    factories = list(node_factory) if isinstance(node_factory, (list, tuple)) else [node_factory]
     if wants_help(argv):
-        print(node_help(node_factory, argv[0] if argv else ''), flush=True)
+        print('\n\n'.join(node_help(f, argv[0] if argv else '') for f in factories), flush=True)
         return 0
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
+
+    from shoulder_kinematics import scheduling
     # Our own SIGINT/SIGTERM handlers only set a flag that the spin loop checks: rclpy's handler
     # only wakes the wait-set executors, and shutting the context down from inside a signal
     # handler can deadlock on the context's lock or pull it away under a running callback.
@@ -411,13 +444,23 @@ def run_node(node_factory, argv=None):
         received.append(signal.Signals(signum).name)
         stop.set()
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes = []
     code = 0
     executor = None
     try:
-        node = node_factory()
-        kind = declare(node, 'executor', 'events', EXECUTOR_DESCRIPTION,
-                       additional='one of: events, single_threaded')
+        kinds, scheds = [], []
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            kinds.append(declare(node, 'executor', 'events', EXECUTOR_DESCRIPTION,
+                                 additional='one of: events, single_threaded'))
+            scheds.append(declare_scheduling(node))
+        node = nodes[0]
+        kind = kinds[0]
+        if len(set(kinds)) > 1 or len(set(scheds)) > 1:
+            raise fatal(node, 'refusing to start: the nodes of one process must have the same '
+                              f'executor and scheduling, got {kinds} and '
+                              f'{[s.describe() for s in scheds]}')
         if kind == 'events':
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
@@ -427,18 +470,32 @@ def run_node(node_factory, argv=None):
         else:
             node.get_logger().fatal(f'executor must be events or single_threaded, got {kind!r}')
             raise SystemExit(2)
-        problems, fatal_params = check_parameter_overrides(node, argv)
-        for level, text in problems:
-            # one call site per severity (rclpy refuses to change it between calls)
-            if level == 'error':
-                node.get_logger().error(text)
-            else:
-                node.get_logger().warn(text)
+        fatal_params = False
+        for n in nodes:
+            problems, bad = check_parameter_overrides(n, argv)
+            fatal_params = fatal_params or bad
+            for level, text in problems:
+                # one call site per severity (rclpy refuses to change it between calls)
+                if level == 'error':
+                    n.get_logger().error(text)
+                else:
+                    n.get_logger().warn(text)
         if fatal_params:
             node.get_logger().fatal('refusing to start: unknown parameters or a parameters '
                                     'file key that does not match this node (see above)')
             raise SystemExit(2)
-        executor.add_node(node)
+        for n in nodes:
+            executor.add_node(n)
+        if len(nodes) > 1:
+            node.get_logger().info(
+                f'{len(nodes)} nodes in this process, one {kind} executor: '
+                + ', '.join(n.get_fully_qualified_name() for n in nodes))
+        if scheds[0].requested:
+            try:
+                threads = scheduling.apply(scheds[0])
+            except scheduling.SchedulingError as exc:
+                raise fatal(node, f'refusing to start: {exc}') from None
+            node.get_logger().info(f'scheduling: {scheds[0].describe()} ({threads} threads)')
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         if received:
@@ -455,11 +512,11 @@ def run_node(node_factory, argv=None):
             if executor is not None:
                 executor.shutdown()
         finally:
-            if node is not None:
-                close = getattr(node, 'close', None)
+            for n in nodes:
+                close = getattr(n, 'close', None)
                 if close is not None:
                     close()
-                node.destroy_node()
+                n.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
             for s, h in previous.items():

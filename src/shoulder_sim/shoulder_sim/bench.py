@@ -12,6 +12,10 @@ lockstep    `bringup --mode lockstep` (free_motion) with and without the recorde
             EventsExecutor ring.
 realtime    `bringup --mode realtime` at 1000 and 500 Hz with the recorder: achieved rate,
             share of samples answered, latency, CPU share per process.
+levers      the realtime 1 kHz loop (and the lockstep) with bringup's performance flags, each
+            measured in the same run: --one-control-process (estimator and controller in one
+            process), --rt-priority 50 (SCHED_FIFO; root), --pin-cpus, and without the
+            recorder (LEVERS below). Without root the SCHED_FIFO runs fail and say why.
 inprocess   the same closed loop in one process without DDS (PlantSimulator ->
             PlausibleEstimator -> ImpedanceController): steps/s.
 library     per-call cost of the hot library functions (shoulder_kinematics.benchmark).
@@ -304,6 +308,32 @@ def library(quick: bool) -> list[dict]:
 
 
 # ------------------------------------------------------------------ main
+# (label, bringup flags) of the levers section; a leading 'lockstep' means a lockstep run
+LEVERS = (
+    ('one_process', ['--one-control-process']),
+    ('fifo', ['--rt-priority', '50']),
+    ('fifo_one_process_pinned', ['--rt-priority', '50', '--one-control-process', '--pin-cpus']),
+    ('fifo_one_process_pinned_no_recorder',
+     ['--rt-priority', '50', '--one-control-process', '--pin-cpus', '--no-record']),
+    ('lockstep_fifo_one_process', ['lockstep', '--rt-priority', '50', '--one-control-process']),
+)
+
+
+def realtime_entry(runs: list[dict], rate: float, duration: float) -> dict:
+    """bench.json's entry for realtime runs at one rate."""
+    good = [r for r in runs if 'error' not in r]
+    cpu_names = sorted({n for r in good for n in r.get('cpu_share', {})})
+    return {
+        'rate_hz': rate, 'duration': duration,
+        'achieved_hz': collect(runs, 'loop_rate_hz'),
+        'answered': collect(runs, 'answered'), 'in_period': collect(runs, 'in_period'),
+        'safe_state_entries': collect(runs, 'safe_state_entries'),
+        **{f'latency_{q}_ms': collect(runs, f'latency_{q}_ms')
+           for q in ('median', 'p90', 'p99', 'max')},
+        'cpu_share': {n: summary([r['cpu_share'].get(n) for r in good]) for n in cpu_names},
+        'errors': errors(runs)}
+
+
 def collect(runs: list[dict], key: str) -> dict:
     return summary([r.get(key) for r in runs if 'error' not in r])
 
@@ -320,7 +350,7 @@ def main(argv=None) -> int:
                     help='short runs, one repeat, no scaling beyond 2 shoulders (for tests)')
     ap.add_argument('--netns', action='store_true',
                     help='also the realtime loop across two network namespaces (root)')
-    ap.add_argument('--only', default='ring,lockstep,realtime,inprocess,library,scaling',
+    ap.add_argument('--only', default='ring,lockstep,realtime,levers,inprocess,library,scaling',
                     help='comma-separated sections to run')
     a = ap.parse_args(argv)
     if a.repeat < 1:
@@ -377,22 +407,36 @@ def main(argv=None) -> int:
                                 ['--mode', 'realtime', '--rate', str(rate),
                                  '--duration', str(dur_rt)])
                     for i in range(rep)]
-            good = [r for r in runs if 'error' not in r]
-            cpu_names = sorted({n for r in good for n in r.get('cpu_share', {})})
-            res['realtime'][str(rate)] = {
-                'rate_hz': rate, 'duration': dur_rt,
-                'achieved_hz': collect(runs, 'loop_rate_hz'),
-                'answered': collect(runs, 'answered'), 'in_period': collect(runs, 'in_period'),
-                'safe_state_entries': collect(runs, 'safe_state_entries'),
-                **{f'latency_{q}_ms': collect(runs, f'latency_{q}_ms')
-                   for q in ('median', 'p90', 'p99', 'max')},
-                'cpu_share': {n: summary([r['cpu_share'].get(n) for r in good])
-                              for n in cpu_names},
-                'errors': errors(runs)}
+            res['realtime'][str(rate)] = realtime_entry(runs, rate, dur_rt)
             r_ = res['realtime'][str(rate)]
             log(f'realtime {rate} Hz: {fmt(r_["achieved_hz"], " Hz")}, answered '
                 f'{fmt(r_["answered"], "", 3)}, latency median '
                 f'{fmt(r_["latency_median_ms"], " ms", 2)}')
+
+    if 'levers' in sections:
+        # each lever alone and combined, realtime 1 kHz (recorder on unless said), and the
+        # lockstep with the recorder; LEVERS documents the flags
+        res['levers'] = {}
+        dur_lv = 3.0 if a.quick else 6.0
+        for label, extra in LEVERS:
+            if extra[:1] == ['lockstep']:
+                args_ = ['--mode', 'lockstep', '--duration', str(dur_lock)] + extra[1:]
+            else:
+                args_ = ['--mode', 'realtime', '--rate', '1000', '--duration', str(dur_lv)] + extra
+            runs = [run_bringup(work, f'lever_{label}_{i}', args_) for i in range(rep)]
+            if extra[:1] == ['lockstep']:
+                st = collect(runs, 'steps_per_s')
+                res['levers'][label] = {
+                    'flags': extra[1:], 'steps_per_s': st,
+                    'ratio_to_ring': (st['median'] / floor if floor and st['median'] else None),
+                    'duration': dur_lock, 'errors': errors(runs)}
+                log(f'lever {label}: {fmt(st, " steps/s")}')
+            else:
+                res['levers'][label] = {'flags': extra, **realtime_entry(runs, 1000, dur_lv)}
+                x = res['levers'][label]
+                log(f'lever {label}: {fmt(x["achieved_hz"], " Hz")}, answered '
+                    f'{fmt(x["answered"], "", 3)}, latency median '
+                    f'{fmt(x["latency_median_ms"], " ms", 2)}')
 
     if 'inprocess' in sections:
         runs = [in_process_steps(dur_lock) for _ in range(rep)]
@@ -530,6 +574,22 @@ def table(r: dict) -> str:
         rows.append(('  CPU share per process', ', '.join(
             f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
             if s['median'] is not None)))
+    for label, x in r.get('levers', {}).items():
+        name = f'lever {label}'
+        if 'steps_per_s' in x:
+            ratio = f', {x["ratio_to_ring"]:.2f} x ring' if x.get('ratio_to_ring') else ''
+            rows.append((name, fmt(x['steps_per_s'], ' steps/s') + ratio))
+            continue
+        rows.append((f'{name}: samples/s', fmt(x['achieved_hz'], '')))
+        rows.append(('  answered / before next sample',
+                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
+        rows.append(('  latency median / p99 / max [ms]',
+                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
+                                                           'latency_p99_ms', 'latency_max_ms'))))
+        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
+        rows.append(('  CPU share per process', ', '.join(
+            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
+            if s['median'] is not None)))
     if 'inprocess' in r:
         x = r['inprocess']
         ratio = f', {x["ratio_to_ring"]:.2f} x ring' if x.get('ratio_to_ring') else ''
@@ -554,7 +614,7 @@ def table(r: dict) -> str:
                      ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
                                                            'latency_p99_ms', 'latency_max_ms'))))
         rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
-    for section in ('lockstep', 'realtime', 'netns'):
+    for section in ('lockstep', 'realtime', 'levers', 'netns'):
         items = r.get(section, {})
         for key, x in ({'': items}.items() if section == 'netns' else items.items()):
             for e in x.get('errors', []) if isinstance(x, dict) else []:

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from shoulder_kinematics import contract
+from shoulder_kinematics import contract, scheduling
 from shoulder_sim.scenario import ScenarioError, load_scenario
 from shoulder_sim.supervision import (HeartbeatMonitor, lock_free_domain, parent_death_signal,
                                       process_state)
@@ -157,6 +157,11 @@ class Child:
     log_path: str
     proc: subprocess.Popen | None = None
     log: object = field(default=None, repr=False)
+    nodes: tuple[str, ...] = ()      # the node names it runs (default: (name,))
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        return self.nodes or (self.name,)
 
     def start(self, env):
         self.log = open(self.log_path, 'w', buffering=1)
@@ -230,14 +235,21 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'desired_inertia': [float(x) for x in scenario.desired_inertia],
     }
     common = {'use_sim_time': use_sim_time}
+    prio, pin = getattr(args, 'rt_priority', 0), getattr(args, 'pin_cpus', False)
+    loop = {'sched_priority': prio} if prio else {}
+    plant.update(loop, **({'cpu_affinity': [0]} if pin else {}))
+
+    def control():      # a fresh dict per node: a shared one would dump as a YAML alias
+        return {**loop, **({'cpu_affinity': [1]} if pin else {})}
     params = {
         node_name('plant', args.namespace): {'ros__parameters': plant},
-        node_name('fk_estimator', args.namespace): {'ros__parameters': dict(common)},
+        node_name('fk_estimator', args.namespace): {'ros__parameters': {**common, **control()}},
         node_name('impedance_controller', args.namespace): {
-            'ros__parameters': {**common, **controller}},
+            'ros__parameters': {**common, **controller, **control()}},
         node_name('recorder', args.namespace): {
-            'ros__parameters': {**common, 'output_path': os.path.abspath(
-                os.path.join(args.output_dir, 'recording.mcap'))}},
+            'ros__parameters': {**common, **({'sched_priority': max(1, prio - 10)} if prio else {}),
+                                'output_path': os.path.abspath(
+                                    os.path.join(args.output_dir, 'recording.mcap'))}},
     }
     return params
 
@@ -306,6 +318,19 @@ def parse_args(argv):
     ap.add_argument('--params-file', default=None,
                     help='extra ROS parameters YAML passed to every node after the generated one')
     ap.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    ap.add_argument('--one-control-process', action='store_true',
+                    help='run the estimator and the controller as two nodes in one process '
+                         '(shoulder_impedance control_pipeline; same topics) instead of two')
+    ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                    help='SCHED_FIFO priority N (1..98) for the plant, estimator and controller '
+                         'processes (parameter sched_priority), the recorder at N-10 (below the '
+                         'loop, '
+                         'above normal processes) and bringup at N+1 (the supervisor); needs '
+                         'root or CAP_SYS_NICE (a node that cannot set it refuses to start). '
+                         '0: normal scheduling (default)')
+    ap.add_argument('--pin-cpus', action='store_true',
+                    help='pin the plant to CPU 0 and the estimator and controller to CPU 1 '
+                         '(parameter cpu_affinity; needs 2 CPUs)')
     ap.add_argument('--no-report', action='store_true', help='do not write figures and summary')
     ap.add_argument('--connect-timeout', type=float, default=30.0,
                     help='wall seconds to wait for the graph to connect')
@@ -327,6 +352,10 @@ def parse_args(argv):
         ap.error('--rate must be within 10..10000 Hz')
     if a.duration is not None and not a.duration > 0.0:
         ap.error('--duration must be positive')
+    if not 0 <= a.rt_priority <= 98:
+        ap.error('--rt-priority must be within 0..98 (0: normal scheduling)')
+    if a.pin_cpus and (os.cpu_count() or 1) < 2:
+        ap.error('--pin-cpus needs at least 2 CPUs')
     if not a.heartbeat_timeout > contract.HEARTBEAT_PERIOD:
         ap.error(f'--heartbeat-timeout must exceed the heartbeat period '
                  f'({contract.HEARTBEAT_PERIOD:g} s)')
@@ -531,15 +560,20 @@ def run(argv=None) -> int:
     ros_args = ['--ros-args', '-r', f'__ns:={args.namespace}', '--params-file', params_path]
     if args.params_file:
         ros_args += ['--params-file', os.path.abspath(args.params_file)]
-    nodes = [('fk_estimator', 'shoulder_kinematics', 'fk_estimator'),
-             ('impedance_controller', 'shoulder_impedance', 'impedance_controller')]
+    if args.one_control_process:
+        nodes = [('control', 'shoulder_impedance', 'control_pipeline',
+                  ('fk_estimator', 'impedance_controller'))]
+    else:
+        nodes = [('fk_estimator', 'shoulder_kinematics', 'fk_estimator', ()),
+                 ('impedance_controller', 'shoulder_impedance', 'impedance_controller', ())]
     if not args.no_plant:
-        nodes.insert(0, ('plant', 'shoulder_sim', 'plant'))
+        nodes.insert(0, ('plant', 'shoulder_sim', 'plant', ()))
     if not args.no_record:
-        nodes.append(('recorder', 'shoulder_sim', 'recorder'))
+        nodes.append(('recorder', 'shoulder_sim', 'recorder', ()))
     try:
-        children = [Child(n, [executable(pkg, exe)] + ros_args, os.path.join(out, 'logs', f'{n}.log'))
-                    for n, pkg, exe in nodes]
+        children = [Child(n, [executable(pkg, exe)] + ros_args,
+                          os.path.join(out, 'logs', f'{n}.log'), nodes=names)
+                    for n, pkg, exe, names in nodes]
     except BringupError as exc:
         print(f'bringup: {exc}', file=sys.stderr)
         if domain_lock is not None:
@@ -564,6 +598,15 @@ def run(argv=None) -> int:
             c.start(env)
             print(f'bringup: started {c.name} (pid {c.proc.pid}), log {c.log_path}', flush=True)
         monitor = Monitor(args.namespace)   # wall time: it only watches and starts
+        if args.rt_priority:
+            # The supervisor above the loop: SCHED_FIFO loop processes that overrun would
+            # otherwise starve it (and with it the heartbeat watch and the safe state).
+            sup = scheduling.Scheduling(min(args.rt_priority + 1, scheduling.MAX_PRIORITY))
+            try:
+                scheduling.apply(sup)
+            except scheduling.SchedulingError as exc:
+                raise BringupError(f'--rt-priority {args.rt_priority}: {exc}') from None
+            print(f'bringup: supervisor at {sup.describe()}', flush=True)
         ri = monitor.ri
         rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
         expect = {contract.ACTUATOR_STATES: (1, 2 + rec), contract.PLATFORM_STATE: (1, 1 + rec),
@@ -593,7 +636,8 @@ def run(argv=None) -> int:
         monitor.heartbeat = HeartbeatMonitor(args.heartbeat_timeout)
         now = time.monotonic()
         for c in children:
-            monitor.heartbeat.start(node_name(c.name, args.namespace), now)
+            for n in c.node_names:
+                monitor.heartbeat.start(node_name(n, args.namespace), now)
         ctl = node_name('impedance_controller', args.namespace)
         if args.no_plant and not args.send_reference:
             print('bringup: hardware mode: no reference sent (--send-reference sends the '
@@ -663,7 +707,7 @@ def check_children(monitor: 'Monitor', children: list['Child'], namespace: str) 
             raise ChildFault(c, 'is stopped (SIGSTOP or a debugger): hung')
     if monitor.heartbeat is not None:
         now = time.monotonic()
-        names = {node_name(c.name, namespace): c for c in children}
+        names = {node_name(n, namespace): c for c in children for n in c.node_names}
         for name, age in monitor.heartbeat.overdue(now):
             if name in names:
                 raise ChildFault(names[name], f'sent no heartbeat (/diagnostics) for {age:.1f} s '

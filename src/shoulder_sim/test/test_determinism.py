@@ -88,7 +88,7 @@ class Busy:
         return False
 
 
-def run_bringup(tmp_path: Path, name: str, scenario: Path) -> Path:
+def run_bringup(tmp_path: Path, name: str, scenario: Path, flags=()) -> Path:
     """One lockstep bringup run in its own locked domain; returns its output directory."""
     out = tmp_path / name
     out.mkdir()
@@ -102,7 +102,7 @@ def run_bringup(tmp_path: Path, name: str, scenario: Path) -> Path:
             p = subprocess.Popen([rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
                                   str(scenario), '--mode', 'lockstep', '--output-dir', str(out),
                                   '--domain-id', str(dom), '--no-report',
-                                  '--params-file', str(extra)],
+                                  '--params-file', str(extra), *flags],
                                  stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  env=rg.ros_env(dom), start_new_session=True)
             try:
@@ -180,6 +180,9 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
     runs['idle'] = run_bringup(tmp_path, 'idle', sc)
     with Busy(BUSY):
         runs['loaded'] = run_bringup(tmp_path, 'loaded', sc)
+    # the estimator and the controller as two nodes in one process: the same contract, so
+    # the same commands
+    runs['one_process'] = run_bringup(tmp_path, 'one_process', sc, ['--one-control-process'])
 
     data = {}
     for name, out in runs.items():
@@ -200,20 +203,23 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
             f'{name}: {len(stamps)} commands recorded for {plant["steps"]} plant steps'
         print(f'determinism: {name} run: {len(stamps)} commands recorded')
 
-    (s0, e0, _), (s1, e1, _) = data['idle'], data['loaded']
-    n = min(len(s0), len(s1))
-    assert n >= int(round(MIN_COMPARED_S * RATE_HZ)), \
-        f'the recordings hold only {len(s0)} and {len(s1)} commands (recorder behind?)'
-    assert np.array_equal(s0[:n], s1[:n])
-    differ = np.flatnonzero(np.any(e0[:n] != e1[:n], axis=1))
-    assert differ.size == 0, (
-        f'{differ.size} of {n} commands differ between the runs; first at stamp '
-        f'{s0[differ[0]] * 1e-9:.3f} s: {e0[differ[0]].tolist()} vs {e1[differ[0]].tolist()}')
-    # bit-identical, not just equal as numbers (e.g. -0.0 vs 0.0)
-    assert e0[:n].tobytes() == e1[:n].tobytes()
-    # the scenario really exercised the loop: the pulse moved the commands
-    assert np.ptp(e0[:n], axis=0).max() > 10.0
-    print(f'determinism: {n} actuator_commands compared, all bit-identical')
+    s0, e0, _ = data['idle']
+    for other in ('loaded', 'one_process'):
+        s1, e1, _ = data[other]
+        n = min(len(s0), len(s1))
+        assert n >= int(round(MIN_COMPARED_S * RATE_HZ)), \
+            f'the recordings hold only {len(s0)} and {len(s1)} commands (recorder behind?)'
+        assert np.array_equal(s0[:n], s1[:n])
+        differ = np.flatnonzero(np.any(e0[:n] != e1[:n], axis=1))
+        assert differ.size == 0, (
+            f'{differ.size} of {n} commands differ between the idle and the {other} run; first '
+            f'at stamp {s0[differ[0]] * 1e-9:.3f} s: {e0[differ[0]].tolist()} vs '
+            f'{e1[differ[0]].tolist()}')
+        # bit-identical, not just equal as numbers (e.g. -0.0 vs 0.0)
+        assert e0[:n].tobytes() == e1[:n].tobytes()
+        # the scenario really exercised the loop: the pulse moved the commands
+        assert np.ptp(e0[:n], axis=0).max() > 10.0
+        print(f'determinism: idle vs {other}: {n} actuator_commands compared, all bit-identical')
     for name, (stamps, effort, rec) in data.items():
         # the controller had the inputs of every sample: no fallback was used
         d = controller_counts(rec)

@@ -69,6 +69,8 @@ HOW_TO_START = {
     'benchmark': ('cli',),
     'bench': ('cli',),
     'impedance_controller': ('node', 'impedance_controller', {}),
+    # two nodes in one process; the test waits for the first one
+    'control_pipeline': ('node', 'fk_estimator', {}),
     'send_trajectory': ('cli',),
     # with no configuration it idles (relays nothing)
     'fault_injector': ('node', 'fault_injector', {}),

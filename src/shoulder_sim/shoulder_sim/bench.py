@@ -86,6 +86,17 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK     # utime, stime (fields 14, 15)
 
 
+def rss_kb(pid: int) -> int | None:
+    try:
+        with open(f'/proc/{pid}/status') as f:
+            for line in f:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
 class CpuWatch:
     """Samples utime+stime of pids every 0.2 s in a thread; share = cpu / wall seen."""
 
@@ -93,6 +104,7 @@ class CpuWatch:
         self.first: dict[str, tuple[float, float]] = {}
         self.last: dict[str, tuple[float, float]] = {}
         self.pids: dict[str, int] = {}
+        self.rss: dict[str, list[tuple[float, int]]] = {}
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -109,6 +121,20 @@ class CpuWatch:
                 now = time.monotonic()
                 self.first.setdefault(name, (now, c))
                 self.last[name] = (now, c)
+                r = rss_kb(pid)
+                if r is not None:
+                    self.rss.setdefault(name, []).append((now, r))
+
+    def rss_growth(self) -> dict[str, dict]:
+        """Resident memory [kB] of each process a quarter into its life and at the end."""
+        out = {}
+        for name, v in self.rss.items():
+            if len(v) >= 4:
+                t0, t1 = v[0][0], v[-1][0]
+                quarter = next(r for t, r in v if t >= t0 + 0.25 * (t1 - t0))
+                out[name] = {'rss_quarter_kb': quarter, 'rss_end_kb': v[-1][1],
+                             'growth_kb': v[-1][1] - quarter}
+        return out
 
     def shares(self) -> dict[str, float]:
         self.stop.set()
@@ -215,7 +241,8 @@ def run_bringup(workdir: str, name: str, extra: list[str], *,
                              + ''.join(lines[-3:]).strip()}
         with open(os.path.join(out, 'run.json')) as f:
             run = json.load(f)
-        return plant_figures(run['plant']) | {'cpu_share': cpu.shares()}
+        shares = cpu.shares()
+        return plant_figures(run['plant']) | {'cpu_share': shares, 'memory': cpu.rss_growth()}
     finally:
         if not cpu.stop.is_set():
             cpu.shares()
@@ -350,6 +377,11 @@ def main(argv=None) -> int:
                     help='short runs, one repeat, no scaling beyond 2 shoulders (for tests)')
     ap.add_argument('--netns', action='store_true',
                     help='also the realtime loop across two network namespaces (root)')
+    ap.add_argument('--growth', type=float, default=0.0, metavar='S',
+                    help='also one realtime 1 kHz run of S seconds (e.g. 60) with the best '
+                         'lever (fifo_one_process_pinned, recorder on): its figures beside the '
+                         'short run, and each process\'s resident memory a quarter into the '
+                         'run and at its end')
     ap.add_argument('--only', default='ring,lockstep,realtime,levers,inprocess,library,scaling',
                     help='comma-separated sections to run')
     a = ap.parse_args(argv)
@@ -437,6 +469,19 @@ def main(argv=None) -> int:
                 log(f'lever {label}: {fmt(x["achieved_hz"], " Hz")}, answered '
                     f'{fmt(x["answered"], "", 3)}, latency median '
                     f'{fmt(x["latency_median_ms"], " ms", 2)}')
+
+    if a.growth > 0.0:
+        flags = dict(LEVERS)['fifo_one_process_pinned']
+        run = run_bringup(work, 'growth', ['--mode', 'realtime', '--rate', '1000', '--duration',
+                                           str(a.growth)] + flags,
+                          timeout=a.growth * 3 + 120.0)
+        res['growth'] = {'flags': flags, **realtime_entry([run], 1000, a.growth),
+                         'memory': run.get('memory', {})}
+        x = res['growth']
+        log(f'growth {a.growth:g} s: {fmt(x["achieved_hz"], " Hz")}, answered '
+            f'{fmt(x["answered"], "", 3)}, latency median {fmt(x["latency_median_ms"], " ms", 2)}'
+            f', memory growth ' + ', '.join(f'{n} {m["growth_kb"]} kB'
+                                           for n, m in x['memory'].items()))
 
     if 'inprocess' in sections:
         runs = [in_process_steps(dur_lock) for _ in range(rep)]
@@ -590,6 +635,18 @@ def table(r: dict) -> str:
         rows.append(('  CPU share per process', ', '.join(
             f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
             if s['median'] is not None)))
+    if 'growth' in r:
+        x = r['growth']
+        rows.append((f'growth run {x["duration"]:g} s (fifo_one_process_pinned): samples/s',
+                     fmt(x['achieved_hz'], '')))
+        rows.append(('  answered / before next sample',
+                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
+        rows.append(('  latency median / p99 / max [ms]',
+                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
+                                                           'latency_p99_ms', 'latency_max_ms'))))
+        rows.append(('  resident memory, quarter -> end [MB]', ', '.join(
+            f'{n} {m["rss_quarter_kb"] / 1024:.1f} -> {m["rss_end_kb"] / 1024:.1f}'
+            for n, m in x['memory'].items())))
     if 'inprocess' in r:
         x = r['inprocess']
         ratio = f', {x["ratio_to_ring"]:.2f} x ring' if x.get('ratio_to_ring') else ''

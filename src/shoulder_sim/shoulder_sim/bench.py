@@ -250,6 +250,93 @@ def run_bringup(workdir: str, name: str, extra: list[str], *,
             own_lock.close()
 
 
+def hardware_run(workdir: str, name: str, flags: list[str], duration: float,
+                 timeout: float = 120.0) -> dict:
+    """Hardware mode: driver_template (fake_hardware, 1 kHz) + `bringup --no-plant`.
+
+    The driver runs as its own process (as on the machine's real-time computer); bringup
+    starts the estimator, controller and recorder, sends the scenario's reference, and is
+    stopped with SIGINT (its normal end in hardware mode) `duration` s after the controller
+    accepted the reference. The figures are the driver's own counts and latencies, from its
+    last /diagnostics in the recording. With --rt-priority the driver gets the same priority
+    (and CPU 0 with --pin-cpus)."""
+    from shoulder_sim.bringup import executable
+    domain, lock = lock_domain()
+    out = os.path.join(workdir, name)
+    env = ros_env(domain)
+    drv_params = ['-p', 'fake_hardware:=true', '-p', 'rate_hz:=1000.0']
+    if '--rt-priority' in flags:
+        drv_params += ['-p', f'sched_priority:={flags[flags.index("--rt-priority") + 1]}']
+    if '--pin-cpus' in flags:
+        drv_params += ['-p', 'cpu_affinity:=[0]']
+    cpu = CpuWatch()
+    procs = []
+    try:
+        with open(os.path.join(workdir, f'{name}_driver.log'), 'w') as dlog, \
+                open(os.path.join(workdir, f'{name}.log'), 'w') as blog:
+            drv = subprocess.Popen([executable('shoulder_sim', 'driver_template'), '--ros-args',
+                                    '-r', f'__ns:={contract.DEFAULT_NAMESPACE}'] + drv_params,
+                                   stdout=dlog, stderr=subprocess.STDOUT, env=env, text=True,
+                                   start_new_session=True)
+            procs.append(drv)
+            cpu.add('driver', drv.pid)
+            br = subprocess.Popen(bringup_cmd(['--no-plant', '--send-reference', '--no-report',
+                                               '--scenario', 'free_motion', '--domain-id',
+                                               str(domain), '--output-dir', out] + flags),
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+                                  text=True, start_new_session=True)
+            procs.append(br)
+            accepted = threading.Event()
+
+            def reader():
+                for line in br.stdout:
+                    blog.write(line)
+                    m = PID_LINE.search(line)
+                    if m:
+                        cpu.add(m.group(1), int(m.group(2)))
+                    if 'accepted' in line:
+                        accepted.set()
+            t = threading.Thread(target=reader, daemon=True)
+            t.start()
+            end = time.monotonic() + timeout
+            while not accepted.is_set():
+                if time.monotonic() > end or br.poll() is not None:
+                    return {'error': f'{name}: the controller did not accept the reference '
+                                     f'(bringup {"exited" if br.poll() is not None else "timeout"})'}
+                time.sleep(0.05)
+            time.sleep(duration)
+            stop_processes([br], timeout=30.0)
+            stop_processes([drv], timeout=10.0)
+            t.join(timeout=5.0)
+        shares = cpu.shares()
+        from shoulder_sim.recording import read_recording
+        last = None
+        for topic, msgs in read_recording(os.path.join(out, 'recording.mcap')).items():
+            if topic.endswith('diagnostics'):
+                for _, m in msgs:
+                    for st in m.status:
+                        if st.name.endswith('/driver'):
+                            last = {kv.key: kv.value for kv in st.values}
+        if last is None:
+            return {'error': f'{name}: no driver diagnostics in the recording'}
+        d = {k: _number(json_number(v)) for k, v in last.items()}
+        d = {k: v for k, v in d.items() if v is not None}
+        d['wall_time'] = None
+        return plant_figures({**d, 'steps': d.get('samples')}) | {'cpu_share': shares}
+    finally:
+        stop_processes([p for p in procs if p.poll() is None])
+        if not cpu.stop.is_set():
+            cpu.shares()
+        lock.close()
+
+
+def json_number(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return None
+
+
 def _number(v):
     return float(v) if isinstance(v, (int, float)) else None
 
@@ -382,7 +469,8 @@ def main(argv=None) -> int:
                          'lever (fifo_one_process_pinned, recorder on): its figures beside the '
                          'short run, and each process\'s resident memory a quarter into the '
                          'run and at its end')
-    ap.add_argument('--only', default='ring,lockstep,realtime,levers,inprocess,library,scaling',
+    ap.add_argument('--only',
+                    default='ring,lockstep,realtime,levers,hardware,inprocess,library,scaling',
                     help='comma-separated sections to run')
     a = ap.parse_args(argv)
     if a.repeat < 1:
@@ -469,6 +557,19 @@ def main(argv=None) -> int:
                 log(f'lever {label}: {fmt(x["achieved_hz"], " Hz")}, answered '
                     f'{fmt(x["answered"], "", 3)}, latency median '
                     f'{fmt(x["latency_median_ms"], " ms", 2)}')
+
+    if 'hardware' in sections:
+        # the same at the hardware side of hardware mode: a driver at 1 kHz
+        res['hardware'] = {}
+        dur_hw = 3.0 if a.quick else 6.0
+        for label, flags in (('default', []), ('fifo_one_process_pinned',
+                                               dict(LEVERS)['fifo_one_process_pinned'])):
+            runs = [hardware_run(work, f'hardware_{label}_{i}', flags, dur_hw)
+                    for i in range(rep)]
+            res['hardware'][label] = {'flags': flags, **realtime_entry(runs, 1000, dur_hw)}
+            x = res['hardware'][label]
+            log(f'hardware {label}: answered {fmt(x["answered"], "", 3)}, latency median '
+                f'{fmt(x["latency_median_ms"], " ms", 2)}')
 
     if a.growth > 0.0:
         flags = dict(LEVERS)['fifo_one_process_pinned']
@@ -635,6 +736,15 @@ def table(r: dict) -> str:
         rows.append(('  CPU share per process', ', '.join(
             f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
             if s['median'] is not None)))
+    for label, x in r.get('hardware', {}).items():
+        rows.append((f'hardware mode, driver 1 kHz, {label}: answered / before next sample',
+                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
+        rows.append(('  latency median / p99 / max [ms]',
+                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
+                                                           'latency_p99_ms', 'latency_max_ms'))))
+        rows.append(('  CPU share per process', ', '.join(
+            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
+            if s['median'] is not None)))
     if 'growth' in r:
         x = r['growth']
         rows.append((f'growth run {x["duration"]:g} s (fifo_one_process_pinned): samples/s',
@@ -671,7 +781,7 @@ def table(r: dict) -> str:
                      ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
                                                            'latency_p99_ms', 'latency_max_ms'))))
         rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
-    for section in ('lockstep', 'realtime', 'levers', 'netns'):
+    for section in ('lockstep', 'realtime', 'levers', 'hardware', 'netns'):
         items = r.get(section, {})
         for key, x in ({'': items}.items() if section == 'netns' else items.items()):
             for e in x.get('errors', []) if isinstance(x, dict) else []:

@@ -59,6 +59,7 @@ SYNC_INPUT_QOS = ri.qos_profile(contract.SYNC_INPUT_QOS)
 class ImpedanceControllerNode(Node):
     def __init__(self):
         super().__init__('impedance_controller')
+        self.throttled = ri.Throttled(self)   # hot-path warnings: 1 s per call site
         d = ri.declare
         params_file = d(self, 'params_file', '', 'robot description YAML; empty: the installed '
                         'default (read-only: restart the node to change it)')
@@ -207,7 +208,7 @@ class ImpedanceControllerNode(Node):
         if kind:
             self.input_counts[kind] += 1
         self.last_error = why
-        self.get_logger().warn(why, throttle_duration_sec=1.0)
+        self.throttled.warn(why)
         if self.checks.run.bad():
             self.run_error = (f'{self.checks.run.limit} consecutive inputs rejected without a '
                               f'commanded sample, last: {why}; not commanding (the hardware '
@@ -224,7 +225,7 @@ class ImpedanceControllerNode(Node):
         except ForceLoopMismatch as exc:
             self.input_counts['force_loop_mismatch'] += 1
             self.last_error = f'{topic} forces not used: {exc}'
-            self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
+            self.throttled.warn(self.last_error)
             return Unusable(str(exc))
         except ImplausibleError as exc:
             self._reject(key, f'{topic} rejected (implausible): {exc}', 'implausible')
@@ -340,7 +341,7 @@ class ImpedanceControllerNode(Node):
                                        ('actuator_states', r.forces_missing)) if f]
                 self.last_error = (f'sample {r.stamp_ns * 1e-9:.6f} s computed without its '
                                    f'{" and ".join(what)} ({r.inputs}): fallback used')
-                self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
+                self.throttled.warn(self.last_error)
             cmd = JointState()
             cmd.header.stamp = stamp
             cmd.header.frame_id = self.source_name     # the command source (ownership)
@@ -369,10 +370,9 @@ class ImpedanceControllerNode(Node):
                     f'last {total} samples (1 s), '
                     f'{self.saturation.count} in all')
             if self.saturation.persistent():
-                self.get_logger().error(text + f' (> {self.sat_fraction:.0%}: persistent)',
-                                        throttle_duration_sec=1.0)
+                self.throttled.error(text + f' (> {self.sat_fraction:.0%}: persistent)')
             else:
-                self.get_logger().warn(text, throttle_duration_sec=1.0)
+                self.throttled.warn(text)
         zone = r.edge_zone
         axes = [contract.JOINT_NAMES[i] for i in r.edge_axes]
         if zone == 'outside':
@@ -380,12 +380,11 @@ class ImpedanceControllerNode(Node):
             self.edge_error = (f'platform outside the workspace on {", ".join(axes)} at '
                                f'{r.stamp_ns * 1e-9:.3f} s: holding the limited reference, '
                                f'no compliance on that axis')
-            self.get_logger().error(self.edge_error, throttle_duration_sec=1.0)
+            self.throttled.error(self.edge_error)
         elif zone == 'margin':
             self.input_counts['edge_margin_samples'] += 1
-            self.get_logger().warn(f'platform within the workspace margin on {", ".join(axes)}: '
-                                   f'reference limited, compliance reduced',
-                                   throttle_duration_sec=1.0)
+            self.throttled.warn(f'platform within the workspace margin on {", ".join(axes)}: '
+                                f'reference limited, compliance reduced')
         self.edge_zone = zone
 
     def publish_diagnostics(self, message: str = ''):

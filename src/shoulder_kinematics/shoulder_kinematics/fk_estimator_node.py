@@ -31,6 +31,7 @@ from shoulder_kinematics.rotation import quaternion_from_angles
 class FkEstimatorNode(Node):
     def __init__(self):
         super().__init__('fk_estimator')
+        self.throttled = ri.Throttled(self)   # hot-path warnings: 1 s per call site
         params_file = ri.declare(self, 'params_file', '',
                                  'robot description YAML; empty: the installed default')
         cutoff = ri.declare(self, 'velocity_cutoff_hz', 250.0,
@@ -80,8 +81,7 @@ class FkEstimatorNode(Node):
         self.rejected += 1
         self.counts[kind] += 1
         self.last_error = why
-        self.get_logger().warn(f'rejected actuator_states sample ({kind}): {why}',
-                               throttle_duration_sec=1.0)
+        self.throttled.warn(f'rejected actuator_states sample ({kind}): {why}')
         if self.run.bad():
             self.error_latched = (f'{self.run.limit} consecutive actuator_states samples '
                                   f'rejected, last: {why}; platform_state not published')
@@ -111,9 +111,9 @@ class FkEstimatorNode(Node):
                 f'to {t:.6f} s; velocity filter re-initialised')
         if est.outside_workspace:
             self.counts['outside_workspace'] += 1
-            self.get_logger().warn(f'platform outside the workspace: theta '
-                                   f'{[round(float(x), 4) for x in est.theta]} rad (still '
-                                   f'estimated)', throttle_duration_sec=1.0)
+            self.throttled.warn(f'platform outside the workspace: theta '
+                                f'{[round(float(x), 4) for x in est.theta]} rad (still '
+                                f'estimated)')
         self.outside = est.outside_workspace
         self.samples += 1
         self.last_residual = est.residual

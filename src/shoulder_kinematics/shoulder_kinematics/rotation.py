@@ -110,8 +110,18 @@ def generalized_from_base_torque(theta, tau_base) -> np.ndarray:
 
 
 def base_from_generalized_torque(theta, tau_theta) -> np.ndarray:
-    """tau_base = E(theta)^-T tau_theta (E is invertible for |theta_y| < pi/2)."""
-    return np.linalg.solve(euler_rate_matrix(theta).T, np.asarray(tau_theta, dtype=float))
+    """tau_base = E(theta)^-T tau_theta (E is invertible for |theta_y| < pi/2).
+
+    Solved in closed form (every sample of the hardware side converts a torque): with E of
+    euler_rate_matrix, the third row of E^T x = t gives x_z = t_z; the first two rows are a
+    rotation by theta_z of (cz x_x + sz x_y, -sz x_x + cz x_y) = ((t_x + sy x_z) / cy, t_y).
+    """
+    ty, tz = float(theta[1]), float(theta[2])
+    cy, sy = math.cos(ty), math.sin(ty)
+    cz, sz = math.cos(tz), math.sin(tz)
+    tx_, ty_, tz_ = (float(v) for v in tau_theta)
+    a = (tx_ + sy * tz_) / cy
+    return np.array([cz * a - sz * ty_, sz * a + cz * ty_, tz_])
 
 
 def quaternion_from_angles(theta) -> np.ndarray:

@@ -60,3 +60,45 @@ def test_declared_parameters_from_source_in_source_order():
                    ('flag', 'True', "f'on {self.rate}'")]
     # unknown names are shown as their source text
     assert ri.declared_parameters(SOURCE)[0][1] == 'DEFAULT_RATE'
+
+
+def test_throttled_log_one_line_per_call_site_and_period():
+    """ros_interface.Throttled: the first call of a call site logs, the next within the period
+    do not, and the line after the period says how many were left out; two call sites are
+    independent."""
+    from shoulder_kinematics.ros_interface import Throttled
+
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def warn(self, text):
+            self.lines.append(('warn', text))
+
+        def error(self, text):
+            self.lines.append(('error', text))
+
+    class Node:
+        def __init__(self):
+            self.logger = Logger()
+
+        def get_logger(self):
+            return self.logger
+
+    node = Node()
+    t = Throttled(node, period=1.0)
+    now = [100.0]
+    t._clock = lambda: now[0]
+    def site_a():
+        t.warn('a')          # one call site
+
+    for _ in range(5):
+        site_a()
+        t.error('b')         # another
+        now[0] += 0.1
+    assert node.logger.lines == [('warn', 'a'), ('error', 'b')]
+    now[0] = 101.2
+    site_a()
+    assert node.logger.lines[-1] == ('warn', 'a (4 more like it in the last 1.2 s)')
+    t.warn('c')              # a third call site logs at once
+    assert node.logger.lines[-1] == ('warn', 'c')

@@ -70,6 +70,7 @@ class HardwareInterface(LifecycleNode):
 
     def __init__(self, node_name: str, *, default_rate: float = 1000.0):
         super().__init__(node_name)
+        self.throttled = ri.Throttled(self)   # hot-path warnings: 1 s per call site
         d = ri.declare
         self.rate = d(self, 'rate_hz', default_rate, 'sample (control) rate [Hz]',
                       float_range_=(1.0, 10000.0))
@@ -453,8 +454,7 @@ class HardwareInterface(LifecycleNode):
             if v.reason == 'malformed':
                 self.counts['rejected'] += 1
             self.last_refusal = f'{v.reason}: {v.detail}'
-            self.get_logger().warn(f'command refused ({self.last_refusal})',
-                                   throttle_duration_sec=1.0)
+            self.throttled.warn(f'command refused ({self.last_refusal})')
             if v.entered_safe:
                 self.report_fault()
             return

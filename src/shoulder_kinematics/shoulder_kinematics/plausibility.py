@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shoulder_kinematics.dynamics import ShoulderDynamics
-from shoulder_kinematics.rotation import AXES, generalized_from_base_torque
+from shoulder_kinematics.rotation import AXES, euler_rate_matrix
 
 RESIDUAL_FLOOR = 1e-9        # [m] the FK's numerical floor (its rounding is < 1e-13 m)
 GRID_POINTS = 9              # per axis, for the maxima over the estimation box
@@ -180,9 +180,10 @@ class PlausibilityChecks:
         j = self.kin.jacobian_theta(theta)
         cap = self.torque_capacity(theta, j)
         # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
-        e = np.array([generalized_from_base_torque(theta, c) for c in np.eye(3)])  # rows E^T e_c
-        ext = np.abs(e).T @ self.bounds.max_base_torque
-        jinv = np.linalg.pinv(j)                                     # 3x4 least squares
+        ext = np.abs(euler_rate_matrix(theta)).T @ self.bounds.max_base_torque
+        # the least-squares map of length noise to theta, (J^T J)^-1 J^T (J has full column
+        # rank in the workspace; one 3x3 solve instead of pinv's SVD, every sample)
+        jinv = np.linalg.solve(j.T @ j, j.T)
         sigma = np.sqrt(((m @ jinv) ** 2).sum(axis=1)) * length_accel_sigma
         limit = cap + ext + self.bounds.noise_sigmas * sigma
         bad = np.abs(implied) > limit

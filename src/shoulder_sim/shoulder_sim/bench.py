@@ -160,17 +160,31 @@ def ros_env(domain: int) -> dict:
 
 
 # ------------------------------------------------------------------ (1) ring
-def run_ring(executor: str, loops: int, workdir: str) -> dict:
+def fifo(priority: int):
+    """preexec_fn: the child (and every thread it starts) at SCHED_FIFO priority."""
+    def set_fifo():
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    return set_fifo
+
+
+def run_ring(executor: str, loops: int, workdir: str, priority: int = 0) -> dict:
     domain, lock = lock_domain()
     env = ros_env(domain)
-    out = os.path.join(workdir, f'ring_{executor}.json')
+    out = os.path.join(workdir, f'ring_{executor}_{priority}.json')
     cmd = [sys.executable, '-m', 'shoulder_sim.bench_ring']
-    relays = [subprocess.Popen(cmd + ['relay', '--index', str(i), '--executor', executor],
-                               env=env, start_new_session=True, stdin=subprocess.DEVNULL)
-              for i in (1, 2)]
+    pre = fifo(priority) if priority else None
+    try:
+        relays = [subprocess.Popen(cmd + ['relay', '--index', str(i), '--executor', executor],
+                                   env=env, start_new_session=True, stdin=subprocess.DEVNULL,
+                                   preexec_fn=pre)
+                  for i in (1, 2)]
+    except (OSError, subprocess.SubprocessError) as exc:
+        lock.close()
+        return {'error': f'cannot start the ring at SCHED_FIFO {priority}: {exc}'}
     try:
         rc = subprocess.run(cmd + ['source', '--executor', executor, '--loops', str(loops),
-                                   '--out', out], env=env, timeout=120).returncode
+                                   '--out', out], env=env, timeout=120,
+                            preexec_fn=pre).returncode
         if rc != 0:
             return {'error': f'ring source exited with {rc}'}
         with open(out) as f:
@@ -423,13 +437,15 @@ def library(quick: bool) -> list[dict]:
 
 # ------------------------------------------------------------------ main
 # (label, bringup flags) of the levers section; a leading 'lockstep' means a lockstep run
+RT_PRIORITY = 50
+_RT = ['--rt-priority', str(RT_PRIORITY)]
 LEVERS = (
     ('one_process', ['--one-control-process']),
-    ('fifo', ['--rt-priority', '50']),
-    ('fifo_one_process_pinned', ['--rt-priority', '50', '--one-control-process', '--pin-cpus']),
+    ('fifo', _RT),
+    ('fifo_one_process_pinned', _RT + ['--one-control-process', '--pin-cpus']),
     ('fifo_one_process_pinned_no_recorder',
-     ['--rt-priority', '50', '--one-control-process', '--pin-cpus', '--no-record']),
-    ('lockstep_fifo_one_process', ['lockstep', '--rt-priority', '50', '--one-control-process']),
+     _RT + ['--one-control-process', '--pin-cpus', '--no-record']),
+    ('lockstep_fifo_one_process', ['lockstep'] + _RT + ['--one-control-process']),
 )
 
 
@@ -494,8 +510,12 @@ def main(argv=None) -> int:
 
     if 'ring' in sections:
         res['ring'] = {}
-        for ex in ('events', 'single_threaded'):
-            runs = [run_ring(ex, loops, work) for _ in range(rep)]
+        # the floor at normal priority (both executors), and at the priority of the
+        # --rt-priority levers (their ratio is taken to it: SCHED_FIFO is not disturbed by
+        # the rest of the machine's load, the bare ring at normal priority is)
+        for ex in ('events', 'single_threaded', 'events_fifo'):
+            kind, prio = ('events', RT_PRIORITY) if ex == 'events_fifo' else (ex, 0)
+            runs = [run_ring(kind, loops, work, prio) for _ in range(rep)]
             good = [r for r in runs if 'error' not in r]
             periods = np.concatenate([r['periods_us'] for r in good]) if good else np.array([])
             res['ring'][ex] = {
@@ -506,6 +526,8 @@ def main(argv=None) -> int:
                 '_periods_us': periods.tolist()}
             log(f'ring {ex}: {fmt(res["ring"][ex]["loops_per_s"], " loops/s")}')
     floor = (res.get('ring', {}).get('events', {}).get('loops_per_s', {}).get('median'))
+    floor_fifo = (res.get('ring', {}).get('events_fifo', {}).get('loops_per_s', {})
+                  .get('median'))
 
     if 'lockstep' in sections:
         res['lockstep'] = {}
@@ -546,9 +568,11 @@ def main(argv=None) -> int:
             runs = [run_bringup(work, f'lever_{label}_{i}', args_) for i in range(rep)]
             if extra[:1] == ['lockstep']:
                 st = collect(runs, 'steps_per_s')
+                ref = floor_fifo if '--rt-priority' in extra else floor
                 res['levers'][label] = {
                     'flags': extra[1:], 'steps_per_s': st,
-                    'ratio_to_ring': (st['median'] / floor if floor and st['median'] else None),
+                    'ratio_to_ring': (st['median'] / ref if ref and st['median'] else None),
+                    'ring': 'events_fifo' if '--rt-priority' in extra else 'events',
                     'duration': dur_lock, 'errors': errors(runs)}
                 log(f'lever {label}: {fmt(st, " steps/s")}')
             else:

@@ -585,7 +585,7 @@ def main(argv=None) -> int:
     if 'hardware' in sections:
         # the same at the hardware side of hardware mode: a driver at 1 kHz
         res['hardware'] = {}
-        dur_hw = 3.0 if a.quick else 6.0
+        dur_hw = 3.0 if a.quick else 5.0
         for label, flags in (('default', []), ('fifo_one_process_pinned',
                                                dict(LEVERS)['fifo_one_process_pinned'])):
             runs = [hardware_run(work, f'hardware_{label}_{i}', flags, dur_hw)
@@ -622,7 +622,7 @@ def main(argv=None) -> int:
         log('library costs done')
 
     if 'scaling' in sections:
-        lengths = (1.0, 2.0) if a.quick else (5.0, 10.0, 20.0)
+        lengths = (1.0, 2.0) if a.quick else (2.5, 5.0, 10.0)
         res['scaling'] = {'length': [], 'shoulders': []}
         for d in lengths:
             # one run per length (the lengths themselves are the repetition: cost linear?)

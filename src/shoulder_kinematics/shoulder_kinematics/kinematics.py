@@ -319,3 +319,64 @@ class ShoulderKinematics:
     def in_workspace(self, theta) -> bool:
         lo, hi = self.angle_limits
         return all(lo <= float(t) <= hi for t in theta)
+
+    # ------------------------------------------------------------------ redundancy (LVDT faults)
+    def redundant_direction(self, theta) -> np.ndarray:
+        """Unit 4-vector n with n^T (dl/dtheta) = 0 at theta: the one left-null direction.
+
+        Component i is (-1)^i det(J without row i) (cofactor expansion of the 4x4 matrix
+        [J | e], which vanishes for every column of J), normalised; sign: n[0] >= 0.
+        Near the least-squares optimum the FK residual l(theta) - l_measured is -(n . e) n for
+        a length error e: every single-sensor error e_i moves it along the same n, scaled by
+        n_i (shoulder_kinematics.lvdt_monitor)."""
+        j = self.jacobian_theta(theta)
+        n = np.array([(-1.0) ** i * np.linalg.det(np.delete(j, i, axis=0)) for i in range(4)])
+        n /= np.linalg.norm(n)
+        return -n if n[0] < 0.0 else n
+
+    def forward_three(self, lengths, exclude: int, theta0, *, max_iterations: int = 20,
+                      step_tolerance: float = 1e-11) -> FKResult:
+        """Orientation from the three lengths other than actuator `exclude` (0-based).
+
+        Newton's method on l_j(theta) = l_j,measured for the three used actuators, started at
+        theta0 (the last estimate: three lengths may admit other orientations, and starting
+        next to the current one keeps the solution on the platform's branch). The excluded
+        value is ignored (it may be anything). No redundancy is left: the residual is 0.
+        Converges quadratically from a start within the basin; stops when the step's 1-norm
+        is below step_tolerance [rad]. Raises InvalidLengthsError, UnreachableLengthsError (no
+        convergence within max_iterations, or a singular 3x3 Jacobian) or
+        OutsideWorkspaceError.
+        """
+        if exclude not in (0, 1, 2, 3):
+            raise ValueError(f'exclude must be an actuator index 0..3, got {exclude!r}')
+        vals = [float(x) for x in lengths]
+        if len(vals) != 4:
+            raise InvalidLengthsError(f'expected four actuator lengths, got {lengths!r}')
+        use = [i for i in range(4) if i != exclude]
+        for i in use:
+            if not math.isfinite(vals[i]) or vals[i] <= 0.0:
+                raise InvalidLengthsError(f'actuator_{i + 1} length must be finite and positive, '
+                                          f'got {vals[i]}')
+        th = np.array([float(x) for x in theta0])
+        for it in range(1, max_iterations + 1):
+            ls, _, jt = self._jacobians(float(th[0]), float(th[1]), float(th[2]))
+            j = np.array([jt[i] for i in use])
+            r = np.array([ls[i] - vals[i] for i in use])
+            try:
+                cond = np.linalg.cond(j)
+                if not cond < 1e8:
+                    raise np.linalg.LinAlgError(f'condition number {cond:.3g}')
+                d = -np.linalg.solve(j, r)
+            except np.linalg.LinAlgError as exc:
+                raise UnreachableLengthsError(
+                    f'three-length FK without actuator_{exclude + 1}: singular Jacobian at '
+                    f'theta = {th.tolist()} ({exc})') from exc
+            th = th + d
+            if float(np.abs(d).sum()) < step_tolerance:
+                break
+        else:
+            raise UnreachableLengthsError(
+                f'three-length FK without actuator_{exclude + 1}: no convergence in '
+                f'{max_iterations} Newton steps from theta0 = {list(theta0)}')
+        self._check_workspace(th, 'three-length forward kinematics')
+        return FKResult(theta=th, residual=0.0, iterations=it)

@@ -1,0 +1,282 @@
+"""A faulty LVDT: detect, isolate, continue on three lengths (ROS-free).
+
+Four lengths for three angles give one redundant measurement. Near the least-squares FK
+optimum the residual l(theta_hat) - l_measured is -(n . e) n, n the unit left-null vector of
+J = dl/dtheta (ShoulderKinematics.redundant_direction) and e the length errors. So
+
+* **detection**: s = n . (l_measured - l(theta_hat)) is N(0, sigma_l^2) for independent
+  Gaussian LVDT noise of sigma_l (the description's `sensors.length_noise_rms`); a fault is
+  detected when |s| > k sigma_l, k = `plausibility.noise_sigmas` (5: a false alarm per sample
+  of 5.7e-7). |s| / 2 is the FK's RMS residual, so this is the same bound as the estimator's
+  "lengths consistent" plausibility check (k sigma_l / 2 on the RMS).
+* **kinematics alone cannot isolate**: a fault f on sensor i gives s = n_i f, the residual
+  vector -n_i f n. Every single-sensor fault moves the residual along the same n; the
+  leave-one-out residuals l_i - l_i(theta from the other three) are all s / n_i. One sample
+  says *that* the set is inconsistent, never *which* sensor is wrong.
+
+Isolation uses the time history of the last `fit_window` seconds (per sample: the four-length
+estimate and the one-step Newton leave-one-out estimates theta_-i from it):
+
+1. **stuck** (a frozen, stale reading: ADC or bus value no longer updated): exactly one
+   sensor's reading shows none of the sensor's noise over the last `frozen_samples` (20)
+   samples (RMS of its successive differences below a tenth of sqrt(2) sigma_l; a healthy
+   reading does that with probability < 1e-25), while the set is inconsistent. Two frozen
+   readings at once: no isolation (beyond the single-fault assumption).
+2. **drift** (a departure: a drift or an offset step): the platform's motion is smooth
+   (finite forces: position and velocity are continuous). Under the hypothesis "sensor i is
+   faulty" the platform moved along theta_-i(t); for the faulty sensor k that is the true
+   motion, for any other i it is the true motion plus the fault's image through the other
+   three lengths, which starts at the fault's onset with a kink (drift: a velocity step) or a
+   jump (step). Each theta_-i over the fit window is fitted per axis by a polynomial in t of
+   degree 1, then 2; its misfit weighted by J_-i / sigma_l (the 3x3 rows of the used lengths:
+   LVDT noise alone gives chi^2 with 3 (N - d - 1) degrees of freedom) is chi2_i. At the
+   lowest degree at which the best hypothesis k fits as well as noise alone allows (chi2_k
+   within dof + 2 sqrt(2 dof)), k is isolated if every other chi2_i exceeds chi2_k by more
+   than k times the noise of such a difference (chi2_i sums the noise energies of its three
+   sensors, so chi2_i - chi2_k carries Q_k - Q_i, of standard deviation 2 sqrt(N - d - 1));
+   otherwise no decision at this sample.
+A decision is due within `isolation_window` seconds of the detection; until then the verdict
+is `suspect` (the caller may still use the four-length estimate: its error is bounded by the
+fault's growth over that window). After it, an inconsistency that persists is
+`not_isolated` (latched): the caller must stop (safe state). An inconsistency that is gone
+at the end of the window (the mean of s over the last `frozen_samples` samples m within
+k sigma_l / sqrt(m)) clears.
+
+What is isolable and what is not (tested in test_lvdt_monitor.py):
+* isolable: a frozen reading once the platform moves (the stale value becomes wrong); a
+  drift or an offset step that begins inside the fit window while the platform is at rest
+  or moves smoothly enough for a parabola over the window (a held pose, a slow move).
+* not observable (not detected): a sensor stuck while the platform does not move (its frozen
+  value is still right); any fault with |n_i f| below k sigma_l (below about 2 k sigma_l =
+  100 um on one sensor at the default noise, n_i ~ 0.5).
+* detected, not isolated (-> safe state): an offset step in one sensor is detected at once,
+  but kinematics alone (one sample) cannot say which sensor jumped; the time history isolates
+  it only when the platform's own motion over the window is that smooth. So: a drift or step
+  during a fast or jerky motion (no hypothesis is smooth enough, or two are alike); a drift
+  so slow that its onset lies outside the fit window when it crosses the threshold; a drift
+  whose onset is itself smooth; two faulty sensors at once; two frozen readings.
+* assumed: one faulty sensor at a time; after an isolation no redundancy is left, so a
+  second fault is not detected and the excluded sensor is not re-admitted during the run;
+  Gaussian noise with the description's sigma, independent between sensors; a stuck sensor
+  is a frozen value (a jammed core whose reading still carries noise is a "drift" case).
+Thresholds come only from the description (sigma_l, k) and the window lengths.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoulder_kinematics.contract import ACTUATOR_NAMES
+
+OK, SUSPECT, ISOLATED, NOT_ISOLATED = 'ok', 'suspect', 'isolated', 'not_isolated'
+ADEQUACY_SIGMAS = 2.0    # the best hypothesis: chi2 within dof + 2 sqrt(2 dof) (noise alone: 98 %)
+
+
+@dataclass(frozen=True)
+class MonitorVerdict:
+    state: str                     # ok | suspect | isolated | not_isolated
+    s: float                       # redundant-direction residual n . (l_meas - l(theta)) [m]
+    actuator: int | None = None    # 0-based index of the isolated sensor
+    kind: str = ''                 # stuck | departure
+    message: str = ''
+    newly: bool = False            # the state changed at this sample
+
+
+@dataclass
+class _Sample:
+    t: float
+    theta: np.ndarray            # (3,) four-length estimate
+    s: float                     # redundant-direction residual
+    n: np.ndarray                # (4,) redundant direction
+    lengths: np.ndarray          # (4,) measured
+    loo: np.ndarray              # (4, 3) theta_-i, one Newton step from the 4-length estimate
+    pred: np.ndarray             # (4,) l_i predicted from the other three
+    jrows: np.ndarray            # (4, 3) dl/dtheta at the 4-length estimate
+
+
+class LvdtMonitor:
+    """Consistency monitor of the four LVDT lengths (module docstring)."""
+
+    def __init__(self, kinematics, noise_rms: float, sigmas: float, *,
+                 fit_window: float = 0.2, isolation_window: float = 0.1,
+                 frozen_samples: int = 20):
+        for name, v in (('noise_rms', noise_rms), ('sigmas', sigmas),
+                        ('fit_window', fit_window),
+                        ('isolation_window', isolation_window)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'{name} must be positive and finite, got {v!r}')
+        self.kin = kinematics
+        self.sigma = float(noise_rms)
+        self.k = float(sigmas)
+        self.threshold = self.k * self.sigma          # on |s| [m]
+        if int(frozen_samples) < 20:
+            raise ValueError(f'frozen_samples must be >= 20, got {frozen_samples!r}')
+        self.frozen_samples = int(frozen_samples)
+        self.fit_window = float(fit_window)
+        self.isolation_window = float(isolation_window)
+        self.history = self.fit_window
+        self.reset()
+
+    def reset(self):
+        self.buf: deque[_Sample] = deque()
+        self.state = OK
+        self.detected_at: float | None = None
+        self.detected_s = 0.0
+        self.actuator: int | None = None
+        self.kind = ''
+        self.message = ''
+        self.last_chi2: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ per sample
+    def residual(self, theta, lengths) -> tuple[float, np.ndarray, np.ndarray]:
+        """(s, n, J): s = n . (l_meas - l(theta)) at the four-length estimate theta."""
+        n = self.kin.redundant_direction(theta)
+        j = self.kin.jacobian_theta(theta)
+        r = np.asarray(lengths, dtype=float) - self.kin.lengths(theta)
+        return float(n @ r), n, j
+
+    def _leave_one_out(self, theta, lengths, j):
+        """theta_-i and the predicted l_i, one Newton step from the 4-length estimate."""
+        l_fit = self.kin.lengths(theta)
+        r = np.asarray(lengths, dtype=float) - l_fit
+        loo = np.empty((4, 3))
+        pred = np.empty(4)
+        for i in range(4):
+            use = [m for m in range(4) if m != i]
+            d = np.linalg.solve(j[use], r[use])
+            loo[i] = theta + d
+            pred[i] = l_fit[i] + j[i] @ d
+        return loo, pred
+
+    def update(self, t: float, lengths, theta) -> MonitorVerdict:
+        """One sample: t [s], the four measured lengths, the four-length FK estimate theta."""
+        lengths = np.asarray(lengths, dtype=float)
+        theta = np.asarray(theta, dtype=float)
+        if self.state in (ISOLATED, NOT_ISOLATED):
+            return MonitorVerdict(self.state, float('nan'), self.actuator, self.kind,
+                                  self.message)
+        s, nvec, j = self.residual(theta, lengths)
+        loo, pred = self._leave_one_out(theta, lengths, j)
+        self.buf.append(_Sample(t, theta, s, nvec, lengths, loo, pred, j))
+        while self.buf and self.buf[0].t < t - self.history - 1e-12:
+            self.buf.popleft()
+        bad = abs(s) > self.threshold
+        if self.state == OK:
+            if not bad:
+                return MonitorVerdict(OK, s)
+            self.state, self.detected_at, self.detected_s = SUSPECT, t, s
+        # suspect: try to isolate on every sample
+        found = self._isolate(t)
+        if found is not None:
+            k, kind, why = found
+            self.state, self.actuator, self.kind = ISOLATED, k, kind
+            self.message = (f'LVDT of {ACTUATOR_NAMES[k]} excluded: {kind} ({why}; detected at '
+                            f't = {self.detected_at:.3f} s, |n.e| = {abs(self.detected_s) * 1e6:.0f} um > '
+                            f'{self.threshold * 1e6:.0f} um)')
+            return MonitorVerdict(ISOLATED, s, k, kind, self.message, newly=True)
+        if t - self.detected_at >= self.isolation_window:
+            recent = np.array([x.s for x in list(self.buf)[-self.frozen_samples:]])
+            if abs(float(recent.mean())) <= self.threshold / math.sqrt(recent.size):
+                self.state, self.detected_at = OK, None
+                return MonitorVerdict(OK, s, message='LVDT inconsistency cleared', newly=True)
+            self.state = NOT_ISOLATED
+            self.message = (f'LVDT fault detected at t = {self.detected_at:.3f} s (|n.e| = '
+                            f'{abs(self.detected_s) * 1e6:.0f} um > {self.threshold * 1e6:.0f} um) but not '
+                            f'isolated within {self.isolation_window:g} s'
+                            + (f' (chi2 per hypothesis {np.round(self.last_chi2, 1).tolist()})'
+                               if self.last_chi2 is not None else ''))
+            return MonitorVerdict(NOT_ISOLATED, s, message=self.message, newly=True)
+        return MonitorVerdict(SUSPECT, s, newly=t == self.detected_at,
+                              message=f'LVDT inconsistency detected at t = {self.detected_at:.3f} s '
+                                      f'(|n.e| = {abs(s) * 1e6:.0f} um), isolating')
+
+    # ------------------------------------------------------------------ isolation
+    def _isolate(self, t):
+        frozen = self.frozen_readings()
+        if len(frozen) > 1:
+            return None              # more than one fault: beyond what one redundancy explains
+        stuck = self.stuck_test(t)
+        if stuck is not None:
+            return stuck
+        return self.departure_test(t)
+
+    def frozen_readings(self) -> list[int]:
+        w = list(self.buf)[-self.frozen_samples:]
+        if len(w) < self.frozen_samples:
+            return []
+        ls = np.array([x.lengths for x in w])
+        return [i for i in range(4) if self._frozen(ls[:, i])]
+
+    def _window(self, t, length):
+        return [x for x in self.buf if x.t >= t - length - 1e-12]
+
+    def _frozen(self, values) -> bool:
+        """A reading without the sensor's noise: the RMS of its successive differences is
+        below a tenth of the noise's sqrt(2) sigma_l: for the m = frozen_samples - 1 >= 19
+        differences of a healthy reading the chance is P(chi2_m < 0.01 m) < 1e-25."""
+        d = np.diff(values)
+        return d.size >= 3 and float(np.sqrt(np.mean(d * d))) < 0.1 * math.sqrt(2.0) * self.sigma
+
+    def stuck_test(self, t):
+        """Exactly one reading frozen (no sensor noise) over the last `frozen_samples`
+        samples, while the set is inconsistent: a stale value (module docstring)."""
+        frozen = self.frozen_readings()
+        if len(frozen) != 1:
+            return None
+        k = frozen[0]
+        w = list(self.buf)[-self.frozen_samples:]
+        ls = np.array([x.lengths for x in w])
+        pr = np.array([x.pred[k] for x in self.buf if x.t >= self.detected_at - 1e-12])
+        return k, 'stuck', (f'its reading is frozen (no sensor noise over {len(w)} samples) '
+                            f'while the other three put its length '
+                            f'{abs(float(pr[-1] - ls[-1, k])) * 1e6:.0f} um away')
+
+    def departure_test(self, t):
+        """Smoothness of each hypothesis' motion theta_-i over the fit window: a polynomial in
+        t per axis of degree 1, 2 or 3 (the lowest at which the best hypothesis fits), misfit
+        weighted by J_-i / sigma_l so that LVDT noise alone gives chi2 with 3 (N - d - 1)
+        degrees of freedom (module docstring)."""
+        w = self._window(t, self.fit_window)
+        n = len(w)
+        if n < 12:
+            return None
+        ts = np.array([x.t for x in w])
+        tau = (ts - ts.mean()) / max(float(np.ptp(ts)), 1e-12)
+        weighted = []
+        for i in range(4):
+            use = [m for m in range(4) if m != i]
+            ji = w[-1].jrows[use]                                 # 3x3 rows of the used lengths
+            weighted.append(np.array([x.loo[i] for x in w]) @ ji.T / self.sigma)   # (n, 3)
+        for degree in (1, 2):
+            a = np.stack([tau ** p for p in range(degree + 1)], axis=1)
+            q, _ = np.linalg.qr(a)
+            chi2 = np.array([float(np.sum((y - q @ (q.T @ y)) ** 2)) for y in weighted])
+            dof = 3 * (n - degree - 1)
+            order = np.argsort(chi2)
+            k = int(order[0])
+            if chi2[k] > dof + ADEQUACY_SIGMAS * math.sqrt(2.0 * dof):
+                continue                       # even the best hypothesis is not this smooth
+            self.last_chi2 = chi2
+            # chi2_i = sum over its three sensors of their own noise energies Q_m ~ chi2(N-d-1)
+            # (plus the fault's image): a difference of two hypotheses carries Q_k - Q_i of
+            # standard deviation 2 sqrt(N - d - 1); demand k of those
+            if chi2[order[1]] - chi2[k] <= self.k * 2.0 * math.sqrt(n - degree - 1):
+                return None                    # two hypotheses fit alike
+            return k, self._kind(k), (
+                f'only the motion without it is smooth: degree {degree} over '
+                f'{ts[-1] - ts[0]:.3f} s, chi2 {chi2[k]:.0f} (dof {dof}), the next '
+                f'{chi2[order[1]]:.0f}')
+        return None
+
+    def _kind(self, k: int) -> str:
+        """stuck: the reading has not changed since the detection (a frozen value: its
+        successive differences are far below the noise's sqrt(2) sigma); step: its
+        leave-one-out residual jumped by more than the still band within one sample; else
+        drift."""
+        since = [x.lengths[k] for x in self.buf if x.t >= self.detected_at - 1e-12]
+        if self._frozen(since):
+            return 'stuck'
+        return 'drift'

@@ -15,6 +15,14 @@ reports zero velocity), then FK with the angles allowed up to the description's
 stroke, the residual bound, and the raw velocity and implied acceleration bounds. A sample
 rejected for its values is not a reference for the velocity (the next one is differenced
 against the last accepted sample), but its stamp, if plausible, extends the time line.
+
+With `lvdt_fault_isolation` the LVDT monitor (shoulder_kinematics.lvdt_monitor) sits in front
+of the FK: a consistent set gives the four-length estimate as before; an inconsistent one
+(the same k sigma bound as the residual check) is still estimated from all four for at most
+`lvdt_isolation_window` while the monitor isolates; an isolated sensor is left out from then
+on (three-length FK started at the last estimate, rates from the three length rates, its
+reading no longer stroke-checked); a fault that cannot be isolated raises LvdtFaultError on
+that sample and every later one.
 """
 from __future__ import annotations
 
@@ -41,6 +49,10 @@ class EstimatorError(ValueError):
     """A sample the estimator cannot use (e.g. a stamp that does not move forward)."""
 
 
+class LvdtFaultError(EstimatorError):
+    """The LVDT set is inconsistent and the faulty sensor could not be isolated (latched)."""
+
+
 class StateEstimator:
     def __init__(self, kinematics: ShoulderKinematics, velocity_cutoff_hz: float = 0.0):
         if velocity_cutoff_hz < 0.0 or not math.isfinite(velocity_cutoff_hz):
@@ -51,20 +63,31 @@ class StateEstimator:
         self._last_l: np.ndarray | None = None
         self._vel = np.zeros(3)
         self._last_raw = None
+        self._last_theta = None
 
     def reset(self):
         self._last_t = None
         self._last_l = None
         self._vel = np.zeros(3)
         self._last_raw = None
+        self._last_theta = None
 
-    def update(self, stamp: float, lengths, check=None) -> PlatformEstimate:
+    def update(self, stamp: float, lengths, check=None, *, fk=None,
+               exclude: int | None = None) -> PlatformEstimate:
         """Raises shoulder_kinematics.kinematics.KinematicsError for impossible lengths.
 
         check(fk, raw, dt, previous): called before anything is committed (raw: the
         unfiltered rate, None on the first sample; previous: (raw, dt) of the last accepted
-        pair or None); an exception from it leaves the estimator unchanged."""
-        fk = self.kin.forward(lengths)
+        pair or None); an exception from it leaves the estimator unchanged.
+        fk: a four-length FKResult already computed for these lengths (used as is).
+        exclude: an actuator index (0-based) whose length is left out: orientation by the
+        three-length FK started at the last estimate, rate from the three length rates."""
+        if exclude is not None:
+            start = self._last_theta if self._last_theta is not None else (
+                fk.theta if fk is not None else np.zeros(3))
+            fk = self.kin.forward_three(lengths, exclude, start)
+        elif fk is None:
+            fk = self.kin.forward(lengths)
         l = np.asarray(lengths, dtype=float)
         raw, dt = None, 0.0
         if self._last_t is not None:
@@ -74,6 +97,9 @@ class StateEstimator:
                                      f'one ({self._last_t:.9f} s)')
             l_dot = (l - self._last_l) / dt
             j = self.kin.jacobian_theta(fk.theta)
+            if exclude is not None:
+                use = [i for i in range(4) if i != exclude]
+                j, l_dot = j[use], l_dot[use]
             raw = solve_spd3(j.T @ j, j.T @ l_dot)
         if check is not None:
             check(fk, raw, dt, getattr(self, '_last_raw', None))
@@ -85,6 +111,7 @@ class StateEstimator:
                 self._vel = raw
             self._last_raw = (raw, dt)
         self._last_t, self._last_l = stamp, l
+        self._last_theta = fk.theta
         return PlatformEstimate(stamp, fk.theta, self._vel.copy(), fk.residual)
 
 
@@ -96,7 +123,9 @@ class PlausibleEstimator:
     `run` counts consecutive rejections (reject()/accept() by the caller's outcome)."""
 
     def __init__(self, params, velocity_cutoff_hz: float = 0.0, *,
-                 max_ahead_periods: float = 100.0, jump_samples: int = 5):
+                 max_ahead_periods: float = 100.0, jump_samples: int = 5,
+                 lvdt_fault_isolation: bool = False, lvdt_isolation_window: float = 0.1,
+                 lvdt_fit_window: float = 0.2):
         import dataclasses
         from shoulder_kinematics.plausibility import PlausibilityChecks, StampGuard
         self.params = params
@@ -106,6 +135,15 @@ class PlausibleEstimator:
         self.workspace = params.angle_limits
         self.estimator = StateEstimator(self.kin, velocity_cutoff_hz)
         self.guard = StampGuard(max_ahead_periods, jump_samples)
+        self.monitor = None
+        self.verdict = None           # the LVDT monitor's verdict of the last sample
+        if lvdt_fault_isolation:
+            from shoulder_kinematics.lvdt_monitor import LvdtMonitor
+            self.kin_any = ShoulderKinematics(wide, max_residual=math.inf)
+            self.monitor = LvdtMonitor(self.kin_any, params.length_noise_rms,
+                                       params.noise_sigmas, fit_window=lvdt_fit_window,
+                                       isolation_window=lvdt_isolation_window)
+            self._mid = 0.5 * (params.length_limits[0] + params.length_limits[1])
 
     def _check(self, fk, raw, dt, previous):
         from shoulder_kinematics.plausibility import second_difference_sigma
@@ -119,8 +157,17 @@ class PlausibleEstimator:
             c.acceleration(fk.theta, raw, (raw - raw0) / dt_mid,
                            second_difference_sigma(self.params.length_noise_rms, dt, dt0))
 
+    def excluded(self) -> int | None:
+        """The actuator (0-based) whose LVDT the monitor excluded, if any."""
+        m = self.monitor
+        return m.actuator if m is not None and m.state == 'isolated' else None
+
     def update(self, stamp_ns: int, lengths) -> PlatformEstimate:
-        self.checks.lengths(lengths)                  # before the guard: cheap, no state
+        ex = self.excluded()
+        if ex is None:
+            self.checks.lengths(lengths)              # before the guard: cheap, no state
+        else:                                         # the excluded reading is not checked
+            self.checks.lengths([self._mid if i == ex else x for i, x in enumerate(lengths)])
         verdict = self.guard.check(stamp_ns)          # StampError: rejected, nothing changed
         # a plausible stamp extends the time line even if the values are rejected below (a
         # run of implausible values must not make the next good stamp look far ahead)
@@ -128,8 +175,32 @@ class PlausibleEstimator:
         if verdict == 'jump':
             self.estimator.reset()
         stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
-        est = self.estimator.update(stamp, lengths, self._check)
+        if self.monitor is None:
+            est = self.estimator.update(stamp, lengths, self._check)
+        else:
+            est = self._update_monitored(stamp, lengths)
         lo, hi = self.workspace
         outside = not all(lo <= t <= hi for t in est.theta)
         return PlatformEstimate(est.stamp, est.theta, est.theta_dot, est.residual,
                                 outside_workspace=outside, jump=verdict == 'jump')
+
+    def _update_monitored(self, stamp: float, lengths) -> PlatformEstimate:
+        """The LVDT monitor in front of the estimator (shoulder_kinematics.lvdt_monitor):
+        ok -> the four-length estimate (its residual within the plausibility bound);
+        suspect -> still the four-length estimate, for at most the isolation window;
+        isolated -> the three healthy lengths from now on; not isolated -> LvdtFaultError on
+        this and every later sample (no estimate: the hardware side goes to its safe state)."""
+        from shoulder_kinematics.lvdt_monitor import ISOLATED, NOT_ISOLATED
+        mon = self.monitor
+        if mon.state == NOT_ISOLATED:
+            raise LvdtFaultError(mon.message)
+        if mon.state == ISOLATED:
+            return self.estimator.update(stamp, lengths, self._check, exclude=mon.actuator)
+        fk = self.kin_any.forward(lengths)
+        v = mon.update(stamp, lengths, fk.theta)
+        self.verdict = v
+        if v.state == NOT_ISOLATED:
+            raise LvdtFaultError(v.message)
+        if v.state == ISOLATED:
+            return self.estimator.update(stamp, lengths, self._check, fk=fk, exclude=v.actuator)
+        return self.estimator.update(stamp, lengths, self._check, fk=fk)

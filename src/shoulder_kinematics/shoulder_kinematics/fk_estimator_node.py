@@ -10,6 +10,13 @@ A rejected sample (malformed, implausible, bad stamp) is not published, counted 
 goes to its safe state on its command timeout. A detected clock jump re-initialises the
 velocity filter (WARN). Orientations beyond the workspace angle_limits (up to the
 description's estimation_limits) are still published and flagged (`outside_workspace`).
+
+`lvdt_fault_isolation` (default false): the LVDT monitor (shoulder_kinematics.lvdt_monitor).
+An isolated sensor is excluded for the rest of the run (WARN naming the actuator, published
+at once, and on every heartbeat); a fault detected but not isolated within
+`lvdt_isolation_window` stops the estimate for good (ERROR, every later sample rejected as
+`lvdt_fault`): the controller then has nothing to command and the hardware side goes to its
+safe state on its command timeout, the path of any estimator fault.
 """
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ from sensor_msgs.msg import JointState
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
-from shoulder_kinematics.estimator import EstimatorError, PlausibleEstimator
+from shoulder_kinematics.estimator import EstimatorError, LvdtFaultError, PlausibleEstimator
 from shoulder_kinematics.kinematics import KinematicsError
 from shoulder_kinematics.plausibility import ImplausibleError, RunMonitor, StampError
 from shoulder_kinematics.rotation import quaternion_from_angles
@@ -47,13 +54,31 @@ class FkEstimatorNode(Node):
                          'this many consecutive rejected samples raise ERROR',
                          int_range_=(1, 1000000))
         self.publish_pose = ri.declare(self, 'publish_pose', True, 'publish platform_pose')
+        isolation = ri.declare(self, 'lvdt_fault_isolation', False,
+                               'monitor the four LVDT lengths for one faulty sensor '
+                               '(shoulder_kinematics.lvdt_monitor): detect at k sigma of the '
+                               'description, isolate and continue on three lengths (WARN), or '
+                               'stop estimating if it cannot isolate (ERROR); false: an '
+                               'inconsistent set is rejected sample by sample')
+        iso_window = ri.declare(self, 'lvdt_isolation_window', 0.1,
+                                'seconds of sample time after a detection within which the '
+                                'faulty LVDT must be isolated (meanwhile: the four-length '
+                                'estimate); after it: not isolated, ERROR',
+                                float_range_=(0.005, 1.0))
+        fit_window = ri.declare(self, 'lvdt_fit_window', 0.2,
+                                'seconds of sample history the isolation judges the motion on',
+                                float_range_=(0.02, 2.0))
         self.params = ri.load_description(params_file)
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
-                                            jump_samples=jump)
+                                            jump_samples=jump, lvdt_fault_isolation=isolation,
+                                            lvdt_isolation_window=iso_window,
+                                            lvdt_fit_window=fit_window)
+        self.lvdt_text = ''           # WARN: the excluded sensor; ERROR: not isolated
+        self.lvdt_level = DiagnosticStatus.OK
         self.run = RunMonitor(run)
         self.error_latched = ''
         self.counts = {'implausible': 0, 'bad_stamp': 0, 'malformed': 0, 'clock_jumps': 0,
-                       'outside_workspace': 0}
+                       'outside_workspace': 0, 'lvdt_fault': 0, 'lvdt_suspect': 0}
         b = self.estimator.checks.bounds
         self.pub_state = self.create_publisher(JointState, contract.PLATFORM_STATE, ri.PUBLISH_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, contract.PLATFORM_POSE, ri.PUBLISH_QOS)
@@ -99,9 +124,19 @@ class FkEstimatorNode(Node):
         except StampError as exc:
             self.reject(str(exc), 'bad_stamp')
             return
+        except LvdtFaultError as exc:
+            if self.lvdt_level != DiagnosticStatus.ERROR:
+                self.lvdt_level, self.lvdt_text = DiagnosticStatus.ERROR, (
+                    f'{exc}; platform_state no longer published (safe state on the hardware '
+                    f'side\'s command timeout)')
+                self.get_logger().error(self.lvdt_text)
+            self.reject(str(exc), 'lvdt_fault')
+            self.publish_diagnostics()
+            return
         except (KinematicsError, ImplausibleError, EstimatorError) as exc:
             self.reject(str(exc), 'implausible')
             return
+        self.lvdt_event()
         t = contract.stamp_to_sec(msg.header.stamp)
         self.run.good()
         if est.jump:
@@ -134,6 +169,25 @@ class FkEstimatorNode(Node):
             o.x, o.y, o.z, o.w = (float(v) for v in q)
             self.pub_pose.publish(pose)
 
+    def lvdt_event(self):
+        """Log and publish the LVDT monitor's news of the last accepted sample."""
+        v = self.estimator.verdict
+        if v is None:
+            return
+        if v.state == 'suspect':
+            self.counts['lvdt_suspect'] += 1
+        if not v.newly:
+            return
+        if v.state == 'suspect':
+            self.get_logger().warn(v.message)
+        elif v.state == 'isolated':
+            self.lvdt_level, self.lvdt_text = DiagnosticStatus.WARN, (
+                f'{v.message}; estimating on the other three')
+            self.get_logger().warn(self.lvdt_text)
+            self.publish_diagnostics()
+        elif v.message:
+            self.get_logger().info(v.message)
+
     def publish_diagnostics(self):
         """ERROR while a run of rejections lasts, and once for a run that ended since the last
         publication; WARN for any rejection, clock jump or orientation outside the workspace."""
@@ -149,6 +203,9 @@ class FkEstimatorNode(Node):
                          f'{self.counts["clock_jumps"]} clock jumps')
         else:
             level, text = DiagnosticStatus.OK, 'ok'
+        if self.lvdt_level > level or (self.lvdt_level == level and self.lvdt_text
+                                       and level != DiagnosticStatus.OK):
+            level, text = self.lvdt_level, self.lvdt_text
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
@@ -157,7 +214,11 @@ class FkEstimatorNode(Node):
              'rejected_run': self.run.run, 'outside_workspace_now': self.outside,
              'last_residual_m': f'{self.last_residual:.3e}',
              'max_residual_m': f'{self.max_residual_seen:.3e}',
-             'last_stamp': self.last_stamp})]
+             'last_stamp': self.last_stamp,
+             **({'lvdt_excluded': contract.ACTUATOR_NAMES[self.estimator.excluded()]
+                 if self.estimator.excluded() is not None else '',
+                 'lvdt_state': self.estimator.monitor.state}
+                if self.estimator.monitor is not None else {})})]
         self.pub_diag.publish(arr)
 
 

@@ -315,3 +315,48 @@ def test_parameters_are_checked(kin):
         LvdtMonitor(kin, 0.0, 5.0)
     with pytest.raises(ValueError):
         LvdtMonitor(kin, 1e-5, 5.0, frozen_samples=5)
+
+
+# ---------------------------------------------------------------------- through the estimator
+def _estimator_run(params, traj, fault, duration, seed, **kw):
+    """(estimator, per-sample theta error (N, 3), the exception that stopped it, its time)."""
+    from shoulder_kinematics.estimator import PlausibleEstimator
+    est = PlausibleEstimator(params, 250.0, lvdt_fault_isolation=True, **kw)
+    kin = ShoulderKinematics(params)
+    rng = np.random.default_rng(seed)
+    errors = []
+    for k in range(int(round(duration / DT))):
+        t = k * DT
+        th = traj(t)
+        l = fault(t, kin.lengths(th) + rng.normal(0.0, params.length_noise_rms, 4))
+        try:
+            e = est.update(k * 1_000_000, l)
+        except Exception as exc:          # noqa: BLE001 - the test reports what was raised
+            return est, np.array(errors), exc, t
+        errors.append(e.theta - th)
+    return est, np.array(errors), None, None
+
+
+def test_estimator_continues_on_three_lengths_after_isolation(params):
+    """A frozen actuator_2 reading, the platform moving from 0.5 s to rest at 0.75 s: after
+    the isolation the estimate is the three-length FK, unbiased, its noise that of three
+    lengths (sigma_l through J_-2^-1, larger than the four-length one: cond 40 here)."""
+    est, err, exc, _ = _estimator_run(params, fast, stuck(1, 0.3), 1.0, 50)
+    assert exc is None, exc
+    assert est.excluded() == 1
+    kin = ShoulderKinematics(params)
+    j3 = kin.jacobian_theta(fast(1.0))[[0, 2, 3]]
+    sigma3 = params.length_noise_rms * np.sqrt(np.diag(np.linalg.inv(j3.T @ j3)))
+    tail = err[800:]                                      # at rest, long after the isolation
+    assert np.all(np.abs(tail) <= 5.0 * sigma3)
+    assert np.all(np.abs(tail.mean(axis=0)) <= 5.0 * sigma3 / math.sqrt(len(tail)))
+    assert np.all(np.std(tail, axis=0) <= 1.3 * sigma3)   # chi2(200): std within 10 %
+
+
+def test_estimator_refuses_when_not_isolated(params):
+    from shoulder_kinematics.estimator import LvdtFaultError
+    f1, f2 = stuck(0, 0.3), stuck(2, 0.3)
+    est, errors, exc, t = _estimator_run(params, fast, lambda t, l: f2(t, f1(t, l)), 1.0, 51)
+    assert isinstance(exc, LvdtFaultError), exc
+    assert 'not isolated' in str(exc)
+    assert est.excluded() is None

@@ -222,6 +222,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
     }
+    plant.update(scenario.plant_fault_parameters())      # sensor_faults (LVDT)
     controller = {
         **({'input_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),
         'control_rate_hz': float(args.rate),      # the gain bounds depend on the sample time
@@ -239,6 +240,8 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
             'ros__parameters': {**common, 'output_path': os.path.abspath(
                 os.path.join(args.output_dir, 'recording.mcap'))}},
     }
+    params[node_name('fk_estimator', args.namespace)]['ros__parameters'].update(
+        scenario.estimator)                                # the scenario's estimator settings
     return params
 
 

@@ -34,6 +34,7 @@ from shoulder_kinematics.rotation import base_from_generalized_torque
 from shoulder_sim.hardware_interface import HardwareInterface, HardwareSample
 from shoulder_sim.plant import PlantSimulator, PlantStateError, hold_force
 from shoulder_sim.scenario import TorquePulse, pulses_torque
+from shoulder_sim.sensor_faults import LvdtFault, LvdtFaultModel, SensorFaultError
 
 
 class PlantNode(HardwareInterface):
@@ -58,6 +59,21 @@ class PlantNode(HardwareInterface):
         p_end = d(self, 'torque_pulse_end', [0.0], 'external torque pulse ends [s]')
         p_tau = d(self, 'torque_pulse_torque', [0.0], '3 generalized torques [N m] per pulse')
         p_rise = d(self, 'torque_pulse_rise_time', [0.0], 'rise/fall time per pulse [s]')
+        f_act = d(self, 'lvdt_fault_actuator', '', 'simulated LVDT fault: the actuator whose '
+                  'reading is faulty (shoulder_sim.sensor_faults); empty with kind none',
+                  additional='one of: actuator_1 .. actuator_4, or empty')
+        f_kind = d(self, 'lvdt_fault_kind', 'none', 'simulated LVDT fault: none | stuck (frozen '
+                   'at its reading from lvdt_fault_start) | drift (lvdt_fault_rate m/s from '
+                   'lvdt_fault_start)', additional='one of: none, stuck, drift')
+        f_start = d(self, 'lvdt_fault_start', 0.0, 'sim time the LVDT fault begins [s]',
+                    float_range_=(0.0, 1e9))
+        f_rate = d(self, 'lvdt_fault_rate', 0.0, 'drift rate of the faulty LVDT reading [m/s]',
+                   float_range_=(-1.0, 1.0))
+        try:
+            self.lvdt_fault = LvdtFault(f_act, f_kind, float(f_start), float(f_rate))
+        except SensorFaultError as exc:
+            raise ri.fatal(self, str(exc)) from exc
+        self.lvdt_faults = LvdtFaultModel(self.lvdt_fault)
         if self.mode not in ('lockstep', 'realtime'):
             raise ri.fatal(self, f'mode must be lockstep or realtime, got {self.mode!r}')
         if len(self.theta0) != 3:
@@ -78,7 +94,9 @@ class PlantNode(HardwareInterface):
             f'plant: mode {self.mode}, {self.rate:g} Hz, {self.substeps} RK4 substeps, actuator '
             f'dynamics {"on" if self.act else "off"}, sensor noise '
             f'{"on (seed %d)" % self.seed if self.noise else "off"}, {len(self.pulses)} torque '
-            f'pulse(s), duration {self.duration:g} s; '
+            f'pulse(s), LVDT fault {self.lvdt_fault.kind}'
+            f'{"" if self.lvdt_fault.kind == "none" else " on " + self.lvdt_fault.actuator}, '
+            f'duration {self.duration:g} s; '
             f'{"waiting for a command publisher" if self.autostart else "waiting for sim/start"}')
         self.start()
 
@@ -105,6 +123,7 @@ class PlantNode(HardwareInterface):
                                   actuator_dynamics=self.act, noise=self.noise, seed=self.seed,
                                   theta0=self.theta0)
         self.sim.forces = hold_force(self.params, self.theta0)
+        self.lvdt_faults = LvdtFaultModel(self.lvdt_fault)
         self.k = 0
         self.finished = False
 
@@ -116,7 +135,8 @@ class PlantNode(HardwareInterface):
         # the scenario's torque is sampled at the control rate and held over the period
         self.tau_gen = np.array(pulses_torque(self.pulses, t))
         s = self.sim.sense()
-        return HardwareSample(stamp_ns=self.k * self.period_ns, lengths=s.lengths,
+        return HardwareSample(stamp_ns=self.k * self.period_ns,
+                              lengths=self.lvdt_faults.apply(t, s.lengths),
                               forces=s.forces,
                               torque=base_from_generalized_torque(self.sim.theta, self.tau_gen))
 

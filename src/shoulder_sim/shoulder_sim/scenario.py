@@ -64,6 +64,16 @@ class Scenario:
     noise_seed: int
     source_file: str = ''
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    lvdt_fault: Any = None            # shoulder_sim.sensor_faults.LvdtFault or None
+    estimator: Mapping[str, Any] = field(default_factory=dict)   # fk_estimator parameters
+
+    def plant_fault_parameters(self) -> dict:
+        """The plant's lvdt_fault_* parameters for this scenario's `sensor_faults`."""
+        f = self.lvdt_fault
+        if f is None:
+            return {}
+        return {'lvdt_fault_actuator': f.actuator, 'lvdt_fault_kind': f.kind,
+                'lvdt_fault_start': float(f.start), 'lvdt_fault_rate': float(f.rate)}
 
     def external_torque(self, t: float) -> tuple[float, float, float]:
         """Generalized external torque at time t (sum of the active pulses) [N m]."""
@@ -83,7 +93,8 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
-        'impedance', 'sensor_noise'}
+        'impedance', 'sensor_noise', 'sensor_faults', 'estimator'}
+_ESTIMATOR = {'lvdt_fault_isolation': bool}     # fk_estimator parameters a scenario may set
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -189,10 +200,47 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     desc = top.get('description', '')
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
+    lvdt_fault = _sensor_faults(top.get('sensor_faults'), duration)
+    est = _mapping('estimator', top.get('estimator', {}) or {}, set(_ESTIMATOR), set())
+    for k, v in est.items():
+        if not isinstance(v, _ESTIMATOR[k]):
+            raise ScenarioError(f'estimator.{k}: expected true or false, got {v!r}')
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
-                    noise_seed=seed, source_file=source_file, raw=dict(top))
+                    noise_seed=seed, source_file=source_file, raw=dict(top),
+                    lvdt_fault=lvdt_fault, estimator=dict(est))
+
+
+def _sensor_faults(v: Any, duration: float):
+    """`sensor_faults: {lvdt: {actuator, kind, start, rate}}` -> LvdtFault or None.
+
+    One faulty LVDT at most (the estimator's monitor assumes a single fault)."""
+    from shoulder_sim.sensor_faults import KINDS, LvdtFault, SensorFaultError
+    if v is None:
+        return None
+    top = _mapping('sensor_faults', v, {'lvdt'}, set())
+    if 'lvdt' not in top:
+        return None
+    f = _mapping('sensor_faults.lvdt', top['lvdt'], {'actuator', 'kind', 'start', 'rate'},
+                 {'actuator', 'kind', 'start'})
+    kind = f['kind']
+    if kind not in KINDS:
+        raise ScenarioError(f'sensor_faults.lvdt.kind: expected one of {", ".join(KINDS)}, '
+                            f'got {kind!r}')
+    start = _num('sensor_faults.lvdt.start', f['start'], nonneg=True)
+    if start >= duration:
+        raise ScenarioError(f'sensor_faults.lvdt.start: {start} s is not before the end of the '
+                            f'run ({duration} s)')
+    rate = _num('sensor_faults.lvdt.rate', f.get('rate', 0.0))
+    if kind == 'drift' and 'rate' not in f:
+        raise ScenarioError('sensor_faults.lvdt.rate: missing (a drift needs its rate in m/s)')
+    if kind != 'drift' and rate != 0.0:
+        raise ScenarioError(f'sensor_faults.lvdt.rate: only a drift has a rate (kind {kind})')
+    try:
+        return LvdtFault(str(f['actuator']), kind, start, rate)
+    except SensorFaultError as exc:
+        raise ScenarioError(f'sensor_faults.lvdt: {exc}') from exc
 
 
 def scenario_directory() -> str:

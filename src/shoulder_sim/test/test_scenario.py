@@ -433,3 +433,63 @@ def test_file_with_a_bad_value_names_the_key(tmp_path):
     empty.write_text('', encoding='utf-8')
     with pytest.raises(ScenarioError, match='expected a mapping'):
         load_scenario(str(empty))
+
+
+# ---------------------------------------------------------------------------- sensor faults
+@pytest.mark.parametrize('name', ['lvdt_stuck', 'lvdt_drift'])
+def test_lvdt_fault_scenarios_are_contact_release_plus_one_fault(name, angle_limits):
+    """Everything but the name, the description and the two new sections is
+    contact_release's."""
+    base = _tree('contact_release')
+    tree = _tree(name)
+    for k in set(base) - {'name', 'description'}:
+        assert tree[k] == base[k], k
+    sc = load_scenario(_path(name), angle_limits=angle_limits)
+    assert sc.estimator == {'lvdt_fault_isolation': True}
+    f = sc.lvdt_fault
+    if name == 'lvdt_stuck':
+        assert (f.actuator, f.kind, f.start, f.rate) == ('actuator_2', 'stuck', 4.0, 0.0)
+    else:
+        assert (f.actuator, f.kind, f.start, f.rate) == ('actuator_3', 'drift', 4.0, 0.002)
+    assert sc.plant_fault_parameters() == {
+        'lvdt_fault_actuator': f.actuator, 'lvdt_fault_kind': f.kind,
+        'lvdt_fault_start': f.start, 'lvdt_fault_rate': f.rate}
+
+
+def test_no_sensor_faults_by_default():
+    sc = scenario_from_dict(_tree('contact_release'))
+    assert sc.lvdt_fault is None and sc.plant_fault_parameters() == {} and sc.estimator == {}
+
+
+FAULT_BAD = [
+    ({'sensor_faults': 3}, 'sensor_faults:'),
+    ({'sensor_faults': {'hall': {}}}, 'sensor_faults.hall: unknown key'),
+    ({'sensor_faults': {'lvdt': {'kind': 'stuck', 'start': 1.0}}}, 'sensor_faults.lvdt.actuator: missing'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_9', 'kind': 'stuck', 'start': 1.0}}},
+     'sensor_faults.lvdt: lvdt fault actuator'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'frozen', 'start': 1.0}}},
+     'sensor_faults.lvdt.kind:'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'stuck', 'start': -1.0}}},
+     'sensor_faults.lvdt.start:'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'stuck', 'start': 20.0}}},
+     'sensor_faults.lvdt.start:'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'drift', 'start': 1.0}}},
+     'sensor_faults.lvdt.rate: missing'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'drift', 'start': 1.0,
+                                 'rate': 'fast'}}}, 'sensor_faults.lvdt.rate:'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'stuck', 'start': 1.0,
+                                 'rate': 0.1}}}, 'sensor_faults.lvdt.rate:'),
+    ({'sensor_faults': {'lvdt': {'actuator': 'actuator_1', 'kind': 'stuck', 'start': 1.0,
+                                 'when': 2}}}, 'sensor_faults.lvdt.when: unknown key'),
+    ({'estimator': {'lvdt_fault_isolation': 'yes'}}, 'estimator.lvdt_fault_isolation:'),
+    ({'estimator': {'velocity_cutoff_hz': 10.0}}, 'estimator.velocity_cutoff_hz: unknown key'),
+]
+
+
+@pytest.mark.parametrize('extra,prefix', FAULT_BAD, ids=[p for _, p in FAULT_BAD])
+def test_bad_sensor_fault_sections_are_refused_naming_the_key(extra, prefix):
+    tree = _tree('contact_release')
+    tree.update(extra)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(tree)
+    assert str(info.value).startswith(prefix), str(info.value)

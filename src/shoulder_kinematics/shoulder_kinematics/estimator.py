@@ -192,9 +192,14 @@ class PlausibleEstimator:
         this and every later sample (no estimate: the hardware side goes to its safe state)."""
         from shoulder_kinematics.lvdt_monitor import ISOLATED, NOT_ISOLATED
         mon = self.monitor
+        self.verdict = None                # news of this sample only
         if mon.state == NOT_ISOLATED:
             raise LvdtFaultError(mon.message)
         if mon.state == ISOLATED:
+            v = mon.update(stamp, lengths, None)       # watches for a second frozen reading
+            if v.state == NOT_ISOLATED:
+                self.verdict = v
+                raise LvdtFaultError(v.message)
             return self.estimator.update(stamp, lengths, self._check, exclude=mon.actuator)
         fk = self.kin_any.forward(lengths)
         v = mon.update(stamp, lengths, fk.theta)

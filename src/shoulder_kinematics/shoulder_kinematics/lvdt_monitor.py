@@ -17,10 +17,15 @@ J = dl/dtheta (ShoulderKinematics.redundant_direction) and e the length errors. 
 Isolation uses the time history of the last `fit_window` seconds (per sample: the four-length
 estimate and the one-step Newton leave-one-out estimates theta_-i from it):
 
+0. **frozen reading, before any inconsistency**: a reading that shows none of the sensor's
+   noise (test 1 below) is a stale value whether or not it is still consistent: isolated at
+   once as stuck, `frozen_samples` samples after it froze, before the platform moves away
+   from it. This needs readings whose noise exceeds their resolution (sigma_l = 10 um against
+   a quantisation step well below it); a noise-free simulation must not enable it.
 1. **stuck** (a frozen, stale reading: ADC or bus value no longer updated): exactly one
    sensor's reading shows none of the sensor's noise over the last `frozen_samples` (20)
-   samples (RMS of its successive differences below a tenth of sqrt(2) sigma_l; a healthy
-   reading does that with probability < 1e-25), while the set is inconsistent. Two frozen
+   samples (each of its successive differences below a tenth of sqrt(2) sigma_l; a healthy
+   reading does that with probability < 1e-20), while the set is inconsistent. Two frozen
    readings at once: no isolation (beyond the single-fault assumption).
 2. **drift** (a departure: a drift or an offset step): the platform's motion is smooth
    (finite forces: position and velocity are continuous). Under the hypothesis "sensor i is
@@ -46,9 +51,20 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
 * isolable: a frozen reading once the platform moves (the stale value becomes wrong); a
   drift or an offset step that begins inside the fit window while the platform is at rest
   or moves smoothly enough for a parabola over the window (a held pose, a slow move).
-* not observable (not detected): a sensor stuck while the platform does not move (its frozen
-  value is still right); any fault with |n_i f| below k sigma_l (below about 2 k sigma_l =
-  100 um on one sensor at the default noise, n_i ~ 0.5).
+* not observable by kinematics, found by its missing noise: a sensor stuck while the platform
+  does not move (its frozen value is still right; test 0 isolates it anyway).
+* not detected: a drift or step with |n_i f| below k sigma_l: f below k sigma_l / |n_i|, i.e.
+  100 um at theta = 0 (n_i = 0.5) but 216 um for actuator_2 at the contact_release hold pose
+  (n_2 = 0.23). Such a fault biases the four-length estimate by up to |J^+ e_i| k sigma_l /
+  |n_i| (the "protection level"; several mrad on theta_z for actuator_2 there).
+* detected, not isolated, in closed loop: a drift of a held platform (lvdt_drift). Before
+  the detection the controller holds the *four-length* estimate at the reference, so it
+  turns the fault's bias into real motion: theta_true = theta_4 + s c_k ramps from the onset
+  like every wrong hypothesis theta_4 + s c_i, and no hypothesis is smoother than the
+  others (replayed from the recording: chi2 per hypothesis within their noise). Telling them
+  apart would need the dynamics: the true ramp is driven by the controller's force change
+  (about 0.1 N m on theta_z for 2 mm/s), below the Hall-sensor noise's torque (0.4 N m per
+  sample) over the 0.1 s available.
 * detected, not isolated (-> safe state): an offset step in one sensor is detected at once,
   but kinematics alone (one sample) cannot say which sensor jumped; the time history isolates
   it only when the platform's own motion over the window is that smooth. So: a drift or step
@@ -56,7 +72,8 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   so slow that its onset lies outside the fit window when it crosses the threshold; a drift
   whose onset is itself smooth; two faulty sensors at once; two frozen readings.
 * assumed: one faulty sensor at a time; after an isolation no redundancy is left, so a
-  second fault is not detected and the excluded sensor is not re-admitted during the run;
+  second fault is not detected (except a second frozen reading: then not isolated) and the
+  excluded sensor is not re-admitted during the run;
   Gaussian noise with the description's sigma, independent between sensors; a stuck sensor
   is a frozen value (a jammed core whose reading still carries noise is a "drift" case).
 Thresholds come only from the description (sigma_l, k) and the window lengths.
@@ -102,7 +119,7 @@ class LvdtMonitor:
 
     def __init__(self, kinematics, noise_rms: float, sigmas: float, *,
                  fit_window: float = 0.2, isolation_window: float = 0.1,
-                 frozen_samples: int = 20):
+                 frozen_samples: int = 20, max_degree: int = 2):
         for name, v in (('noise_rms', noise_rms), ('sigmas', sigmas),
                         ('fit_window', fit_window),
                         ('isolation_window', isolation_window)):
@@ -115,6 +132,9 @@ class LvdtMonitor:
         if int(frozen_samples) < 20:
             raise ValueError(f'frozen_samples must be >= 20, got {frozen_samples!r}')
         self.frozen_samples = int(frozen_samples)
+        if int(max_degree) not in (1, 2, 3):
+            raise ValueError(f'max_degree must be 1, 2 or 3, got {max_degree!r}')
+        self.max_degree = int(max_degree)
         self.fit_window = float(fit_window)
         self.isolation_window = float(isolation_window)
         self.history = self.fit_window
@@ -122,6 +142,7 @@ class LvdtMonitor:
 
     def reset(self):
         self.buf: deque[_Sample] = deque()
+        self.readings: deque[np.ndarray] = deque(maxlen=self.frozen_samples)
         self.state = OK
         self.detected_at: float | None = None
         self.detected_s = 0.0
@@ -154,10 +175,23 @@ class LvdtMonitor:
     def update(self, t: float, lengths, theta) -> MonitorVerdict:
         """One sample: t [s], the four measured lengths, the four-length FK estimate theta."""
         lengths = np.asarray(lengths, dtype=float)
-        theta = np.asarray(theta, dtype=float)
+        if self.state == ISOLATED:
+            # no redundancy is left; only a second frozen reading can still be recognised
+            self.readings.append(lengths)
+            w = np.array(self.readings)
+            second = [i for i in range(4) if i != self.actuator
+                      and len(w) >= self.frozen_samples and self._frozen(w[:, i])]
+            if second:
+                self.state = NOT_ISOLATED
+                self.message = (f'second LVDT fault: the reading of {ACTUATOR_NAMES[second[0]]} '
+                                f'is frozen too (after {ACTUATOR_NAMES[self.actuator]} was '
+                                f'excluded): not isolated, no redundancy left')
+                return MonitorVerdict(NOT_ISOLATED, float('nan'), message=self.message,
+                                      newly=True)
         if self.state in (ISOLATED, NOT_ISOLATED):
             return MonitorVerdict(self.state, float('nan'), self.actuator, self.kind,
                                   self.message)
+        theta = np.asarray(theta, dtype=float)
         s, nvec, j = self.residual(theta, lengths)
         loo, pred = self._leave_one_out(theta, lengths, j)
         self.buf.append(_Sample(t, theta, s, nvec, lengths, loo, pred, j))
@@ -165,6 +199,18 @@ class LvdtMonitor:
             self.buf.popleft()
         bad = abs(s) > self.threshold
         if self.state == OK:
+            frozen = self.frozen_readings()
+            if len(frozen) == 1:
+                # a stale value is a fault by itself, even while it is still consistent
+                # (the platform has not moved away from it yet)
+                k = frozen[0]
+                self.detected_at, self.detected_s = t, s
+                self.state, self.actuator, self.kind = ISOLATED, k, 'stuck'
+                self.message = (f'LVDT of {ACTUATOR_NAMES[k]} excluded: stuck (its reading is '
+                                f'frozen: no sensor noise over {self.frozen_samples} samples, '
+                                f'up to t = {t:.3f} s; the four lengths still agree within '
+                                f'{abs(s) * 1e6:.0f} um)')
+                return MonitorVerdict(ISOLATED, s, k, 'stuck', self.message, newly=True)
             if not bad:
                 return MonitorVerdict(OK, s)
             self.state, self.detected_at, self.detected_s = SUSPECT, t, s
@@ -214,11 +260,11 @@ class LvdtMonitor:
         return [x for x in self.buf if x.t >= t - length - 1e-12]
 
     def _frozen(self, values) -> bool:
-        """A reading without the sensor's noise: the RMS of its successive differences is
-        below a tenth of the noise's sqrt(2) sigma_l: for the m = frozen_samples - 1 >= 19
-        differences of a healthy reading the chance is P(chi2_m < 0.01 m) < 1e-25."""
-        d = np.diff(values)
-        return d.size >= 3 and float(np.sqrt(np.mean(d * d))) < 0.1 * math.sqrt(2.0) * self.sigma
+        """A reading without the sensor's noise: every one of its m = frozen_samples - 1 >= 19
+        successive differences is below a tenth of the noise's sqrt(2) sigma_l (a healthy
+        reading: probability 0.08 per difference, below 1e-20 for all 19)."""
+        d = np.abs(np.diff(values))
+        return d.size >= 3 and float(d.max()) < 0.1 * math.sqrt(2.0) * self.sigma
 
     def stuck_test(self, t):
         """Exactly one reading frozen (no sensor noise) over the last `frozen_samples`
@@ -250,7 +296,7 @@ class LvdtMonitor:
             use = [m for m in range(4) if m != i]
             ji = w[-1].jrows[use]                                 # 3x3 rows of the used lengths
             weighted.append(np.array([x.loo[i] for x in w]) @ ji.T / self.sigma)   # (n, 3)
-        for degree in (1, 2):
+        for degree in range(1, self.max_degree + 1):
             a = np.stack([tau ** p for p in range(degree + 1)], axis=1)
             q, _ = np.linalg.qr(a)
             chi2 = np.array([float(np.sum((y - q @ (q.T @ y)) ** 2)) for y in weighted])

@@ -233,21 +233,38 @@ def test_fault_below_the_noise_bound_is_not_detected(kin, params):
     assert detected is None and verdict is None
 
 
-def test_stuck_at_rest_is_not_observable(kin, params):
-    """A frozen reading of a platform that does not move is still right: no detection."""
-    detected, verdict, _ = run(kin, params, rest, stuck(1, 0.2), duration=1.0, seed=2)
-    assert detected is None and verdict is None
+def test_stuck_at_rest_is_found_by_its_missing_noise(kin, params):
+    """A frozen reading of a platform that does not move is still right (kinematically not
+    observable: the residual stays at noise level), but it lacks the sensor's noise: isolated
+    as stuck frozen_samples samples after it froze."""
+    mon = LvdtMonitor(kin, params.length_noise_rms, params.noise_sigmas)
+    detected, v, t = run(kin, params, rest, stuck(1, 0.2), duration=1.0, seed=2)
+    assert v is not None and v.state == ISOLATED and v.actuator == 1 and v.kind == 'stuck'
+    assert abs(v.s) <= mon.threshold                      # still consistent
+    assert math.isclose(t, 0.2 + (mon.frozen_samples - 1) * DT, abs_tol=1e-9)
+
+
+def test_stuck_at_rest_without_noise_is_not_observable(kin, params):
+    """Noise-free readings (all four 'frozen'): a stuck sensor of a still platform is not
+    detected at all; the frozen test does not single one out."""
+    mon = LvdtMonitor(kin, params.length_noise_rms, params.noise_sigmas)
+    l0 = kin.lengths(HOLD)
+    f = stuck(1, 0.1)
+    for k in range(500):
+        t = k * DT
+        l = f(t, l0.copy())
+        assert mon.update(t, l, kin.forward(l).theta).state == OK
 
 
 # ---------------------------------------------------------------------- isolation
 @pytest.mark.parametrize('i', range(4))
 def test_stuck_sensor_isolated_when_the_platform_moves(kin, params, i):
-    """Frozen from 0.3 s (at rest: not observable), the platform starts at 0.5 s: isolated
-    as stuck, the right actuator, within 0.1 s of the detection."""
-    detected, v, t = run(kin, params, fast, stuck(i, 0.3), duration=1.0, seed=10 + i)
+    """Frozen at 0.55 s while the platform moves (0.5 s to 0.75 s): isolated as stuck, the
+    right actuator, at the latest frozen_samples samples after it froze."""
+    detected, v, t = run(kin, params, fast, stuck(i, 0.55), duration=1.0, seed=10 + i)
     assert v is not None and v.state == ISOLATED, v
     assert v.actuator == i and v.kind == 'stuck'
-    assert detected >= 0.5 and t - detected <= 0.1 + 1e-9
+    assert 0.55 <= t <= 0.55 + 19 * DT + 1e-9
     assert f'actuator_{i + 1}' in v.message
 
 
@@ -276,14 +293,22 @@ def test_offset_step_at_rest_isolated_by_the_time_history(kin, params, i):
 
 
 def test_two_frozen_readings_detected_not_isolated(kin, params):
-    """Two sensors frozen at once (beyond the single-fault assumption): detected, and the
-    monitor says it cannot isolate instead of guessing."""
+    """Two sensors frozen at once (beyond the single-fault assumption): whichever is seen
+    first may be excluded, but the second frozen reading ends it: not isolated (latched)
+    within frozen_samples + a few samples, and every later sample stays refused."""
+    rng = np.random.default_rng(40)
+    mon = LvdtMonitor(kin, params.length_noise_rms, params.noise_sigmas)
     f1, f2 = stuck(0, 0.3), stuck(2, 0.3)
-    detected, v, t = run(kin, params, fast, lambda t, l: f2(t, f1(t, l)), duration=1.0, seed=40)
-    assert detected is not None
-    assert v is not None and v.state == NOT_ISOLATED, v
-    assert 'not isolated' in v.message
-    assert math.isclose(t - detected, 0.1, abs_tol=1.5 * DT)
+    end = None
+    for k in range(600):
+        t = k * DT
+        l = f2(t, f1(t, kin.lengths(fast(t)) + rng.normal(0.0, params.length_noise_rms, 4)))
+        v = mon.update(t, l, kin.forward(l).theta)
+        if v.state == NOT_ISOLATED and end is None:
+            end = t
+            assert 'not isolated' in v.message
+    assert end is not None and end <= 0.3 + 2 * mon.frozen_samples * DT + 1e-9
+    assert mon.state == NOT_ISOLATED
 
 
 def test_very_slow_drift_detected_not_isolated(kin, params):
@@ -344,6 +369,7 @@ def test_estimator_continues_on_three_lengths_after_isolation(params):
     est, err, exc, _ = _estimator_run(params, fast, stuck(1, 0.3), 1.0, 50)
     assert exc is None, exc
     assert est.excluded() == 1
+    assert est.verdict is None            # the isolation is news once, not on every sample
     kin = ShoulderKinematics(params)
     j3 = kin.jacobian_theta(fast(1.0))[[0, 2, 3]]
     sigma3 = params.length_noise_rms * np.sqrt(np.diag(np.linalg.inv(j3.T @ j3)))

@@ -34,6 +34,7 @@ from shoulder_sim.report_merit import (AXES, CONTROLLER_STATUS_SUFFIX, REQUIRED_
 # The topics the report decodes (relative names match under any namespace).
 TOPICS_READ = (contract.PLATFORM_STATE, contract.TRUE_STATE, contract.IMPEDANCE_ERROR,
                contract.IMPEDANCE_RESIDUAL, contract.EXTERNAL_TORQUE, contract.DIAGNOSTICS)
+TOPICS_READ = TOPICS_READ + (contract.ACTUATOR_STATES,)   # the LVDT fault timeline
 
 
 def load_inputs(directory: str, scenario_path: str | None = None):
@@ -146,6 +147,7 @@ def run_report(directory: str, scenario_path: str | None = None) -> dict:
     fig_dir = os.path.join(directory, 'figures')
     paths = make_figures(arrays, scenario, analysis, fig_dir)
     analysis.pop('_fits', None)
+    _add_estimation(analysis, arrays, scenario, recording, fig_dir, paths)
     summary = {'report_version': 2,
                'directory': os.path.abspath(directory),
                'recording': {'file': os.path.abspath(recording.path),
@@ -161,6 +163,23 @@ def run_report(directory: str, scenario_path: str | None = None) -> dict:
         json.dump(summary, f, indent=2, allow_nan=False, default=_json_default)
         f.write('\n')
     return summary
+
+
+def _add_estimation(analysis, arrays, scenario, recording, fig_dir, paths):
+    """With sim/true_state: the estimation error against the truth, the LVDT fault timeline
+    (shoulder_sim.report_estimation), their checks and figure."""
+    from shoulder_sim.recording import diagnostic_statuses
+    from shoulder_sim.report_estimation import (estimation_analysis, estimation_checks,
+                                                estimation_figure, public)
+    from shoulder_sim.report_merit import _check
+    est = estimation_analysis(arrays, scenario, diagnostic_statuses(recording))
+    if est is None:
+        return
+    estimation_checks(est, lambda *a, **k: _check(analysis['checks'], *a, **k))
+    paths.append(estimation_figure(est, scenario, fig_dir))
+    analysis['estimation'] = public(est)
+    analysis['all_passed'] = bool(analysis['checks']) and all(
+        c['passed'] for c in analysis['checks'])
 
 
 def _json_default(o):

@@ -1,0 +1,118 @@
+"""A faulty LVDT through the node graph (bringup): isolated, named, survived.
+
+A shortened lvdt_stuck: the move to the hold pose by 1 s, the LVDT of actuator_2 frozen from
+1.3 s, a torque pulse from 1.6 s to 1.9 s, 2.2 s in all, default noise, the estimator's LVDT
+monitor on. Checked from the recording:
+* the fk_estimator's /diagnostics names actuator_2 (WARN, "LVDT of actuator_2 excluded:
+  stuck") within 0.2 s of the freeze (the frozen reading is recognised by its missing noise
+  after frozen_samples = 20 samples), and never another actuator;
+* the estimation error against sim/true_state per sample and axis is within 6 sigma of the
+  LVDT noise propagated through the lengths in use (four before the exclusion, plus the bias
+  that the frozen value puts into the four-length fit; three after it), sigma from the
+  description's length_noise_rms;
+* the controller kept commanding every sample (no safe state: the run completes).
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from shoulder_description import load_parameters
+from shoulder_kinematics.kinematics import ShoulderKinematics
+from shoulder_sim.recording import diagnostic_statuses, read_recording, topic_arrays
+
+pytestmark = pytest.mark.integration
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import rosgraph_helpers as rg  # noqa: E402
+from rosgraph_helpers import procs  # noqa: E402,F401  (pytest fixture)
+
+FREEZE = 1.3
+DURATION = 2.2
+
+
+def _scenario(path: Path) -> Path:
+    tree = {
+        'name': 'lvdt_stuck_short', 'description': 'shortened lvdt_stuck',
+        'duration': DURATION, 'control_rate_hz': 1000.0,
+        'reference': {'waypoints': [{'time': 0.0, 'position': [0.0, 0.0, 0.0]},
+                                    {'time': 1.0, 'position': [0.3, -0.2, 0.25]}]},
+        'external_torque': {'pulses': [{'start': 1.6, 'end': 1.9,
+                                        'torque': [20.0, 10.0, 10.0]}]},
+        'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5,
+                      'desired_inertia': [0.5, 0.5, 0.1]},
+        'sensor_noise': {'enabled': True, 'seed': 7},
+        'sensor_faults': {'lvdt': {'actuator': 'actuator_2', 'kind': 'stuck',
+                                   'start': FREEZE}},
+        'estimator': {'lvdt_fault_isolation': True},
+    }
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path
+
+
+def _sigma(kin, theta, rows, noise):
+    j = kin.jacobian_theta(theta)[rows]
+    return noise * np.sqrt(np.diag(np.linalg.inv(j.T @ j)))
+
+
+def test_stuck_lvdt_is_isolated_named_and_survived(procs, tmp_path):
+    out = tmp_path / 'out'
+    dom = procs.domain()
+    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
+                                str(_scenario(tmp_path / 'lvdt_stuck_short.yaml')),
+                                '--output-dir', str(out), '--domain-id', str(dom),
+                                '--no-report'], rg.ros_env(dom))
+    try:
+        p.wait(timeout=400.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'bringup did not finish:\n{procs.log("bringup")[-3000:]}')
+    assert p.returncode == 0, procs.log('bringup')[-4000:]
+
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    statuses = [s for s in diagnostic_statuses(rec) if s['name'].endswith('fk_estimator')]
+    named = [s for s in statuses if 'LVDT of actuator_2 excluded: stuck' in s['message']]
+    assert named, [s['message'] for s in statuses][-5:]
+    assert all(s['level'] == 1 for s in named)                       # WARN
+    assert not [s for s in statuses if 'excluded' in s['message']
+                and 'actuator_2' not in s['message']]
+    assert not [s for s in statuses if s['level'] >= 2]              # no ERROR
+    t_named = named[0]['stamp_ns'] * 1e-9
+    assert FREEZE < t_named <= FREEZE + 0.2, t_named
+
+    # the controller kept working: every sample estimated and commanded, to the end
+    ps, ts = a['platform_state'], a['true_state']
+    assert abs(ps['t'][-1] - DURATION) < 1e-6 and len(ps['t']) == len(ts['t'])
+    assert len(a['actuator_commands']['t']) >= len(ts['t']) - 1
+
+    # estimation error against the truth, bounded by the noise of the lengths in use
+    params = load_parameters()
+    kin = ShoulderKinematics(params)
+    noise = params.length_noise_rms
+    common, ip, it = np.intersect1d(ps['stamp_ns'], ts['stamp_ns'], return_indices=True)
+    err = ps['position'][ip] - ts['position'][it]
+    t = ps['t'][ip]
+    theta = ts['position'][it]
+    i_freeze = int(np.searchsorted(t, FREEZE - 1e-9))
+    l2_frozen = kin.lengths(theta[i_freeze])[1]
+    for m in range(len(t)):
+        if t[m] <= t_named + 1e-9:
+            sig = _sigma(kin, theta[m], [0, 1, 2, 3], noise)
+            bias = np.zeros(3)
+            if t[m] >= FREEZE:      # the frozen value's error through the four-length fit
+                j = kin.jacobian_theta(theta[m])
+                bias = np.linalg.pinv(j)[:, 1] * (l2_frozen - kin.lengths(theta[m])[1])
+            bound = 6.0 * sig + np.abs(bias)
+        else:
+            bound = 6.0 * _sigma(kin, theta[m], [0, 2, 3], noise)
+        assert np.all(np.abs(err[m]) <= bound), (t[m], err[m], bound)
+    # and the estimator did use three lengths after the exclusion: its noise is theirs
+    after = t > t_named + 0.05
+    expected = np.array([_sigma(kin, th, [0, 2, 3], noise) for th in theta[after]])
+    ratio = np.sqrt(np.mean(err[after] ** 2, axis=0) / np.mean(expected ** 2, axis=0))
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio

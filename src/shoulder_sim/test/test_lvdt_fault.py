@@ -116,3 +116,40 @@ def test_stuck_lvdt_is_isolated_named_and_survived(procs, tmp_path):
     expected = np.array([_sigma(kin, th, [0, 2, 3], noise) for th in theta[after]])
     ratio = np.sqrt(np.mean(err[after] ** 2, axis=0) / np.mean(expected ** 2, axis=0))
     assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+
+
+def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs, tmp_path):
+    """A shortened lvdt_drift (actuator_3, 2 mm/s from 1.3 s while holding): in closed loop
+    the drift is detected but not isolated (lvdt_monitor's docstring): the estimator says so
+    (ERROR naming the reason), publishes no platform_state after it, and the plant enters the
+    safe state through its command timeout (the existing path of an estimator fault)."""
+    sc = _scenario(tmp_path / 'lvdt_drift_short.yaml')
+    tree = yaml.safe_load(sc.read_text())
+    tree['name'] = 'lvdt_drift_short'
+    tree['duration'] = 1.8
+    tree['external_torque'] = {'pulses': []}
+    tree['sensor_faults'] = {'lvdt': {'actuator': 'actuator_3', 'kind': 'drift',
+                                      'start': FREEZE, 'rate': 0.002}}
+    sc.write_text(yaml.safe_dump(tree, sort_keys=False))
+    out = tmp_path / 'out'
+    dom = procs.domain()
+    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
+                                str(sc), '--output-dir', str(out), '--domain-id', str(dom),
+                                '--no-report'], rg.ros_env(dom))
+    try:
+        p.wait(timeout=400.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'bringup did not finish:\n{procs.log("bringup")[-3000:]}')
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    statuses = diagnostic_statuses(rec)
+    est_err = [s for s in statuses if s['name'].endswith('fk_estimator') and s['level'] == 2
+               and 'not isolated' in s['message']]
+    assert est_err, [s['message'] for s in statuses if s['name'].endswith('fk_estimator')][-5:]
+    assert not [s for s in statuses if 'excluded' in s['message']]
+    t_err = est_err[0]['stamp_ns'] * 1e-9
+    assert FREEZE < t_err <= FREEZE + 0.2 + 0.1 + 1e-6     # detection + isolation window
+    assert a['platform_state']['t'][-1] < t_err + 1e-6       # nothing estimated after it
+    plant = [s for s in statuses if s['name'].endswith('plant') and s['level'] == 2
+             and s['values'].get('safe_cause') == 'command_timeout']
+    assert plant, [(s['level'], s['message']) for s in statuses if s['name'].endswith('plant')][-5:]

@@ -206,6 +206,11 @@ class FkEstimatorNode(Node):
         if self.lvdt_level > level or (self.lvdt_level == level and self.lvdt_text
                                        and level != DiagnosticStatus.OK):
             level, text = self.lvdt_level, self.lvdt_text
+        mon = self.estimator.monitor
+        if mon is not None and mon.state == 'suspect' and level == DiagnosticStatus.OK:
+            level, text = DiagnosticStatus.WARN, (
+                f'LVDT inconsistency detected at t = {mon.detected_at:.3f} s, isolating '
+                f'(four-length estimate meanwhile)')
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(

@@ -97,7 +97,7 @@ class MonitorVerdict:
     state: str                     # ok | suspect | isolated | not_isolated
     s: float                       # redundant-direction residual n . (l_meas - l(theta)) [m]
     actuator: int | None = None    # 0-based index of the isolated sensor
-    kind: str = ''                 # stuck | departure
+    kind: str = ''                 # stuck | drift
     message: str = ''
     newly: bool = False            # the state changed at this sample
 

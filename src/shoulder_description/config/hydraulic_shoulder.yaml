@@ -89,6 +89,81 @@ actuators:
     unit: N*s/m
     source: "assumption (gives the held platform's modes damping ratios of about 0.2-0.8)"
 
+# The hydraulic actuator model (shoulder_sim.hydraulics, the plant's actuator_model hydraulic):
+# per actuator a servo valve (spool of second order, normalised position x_v in [-1, 1]), the
+# orifice law Q = K_v x_v sqrt(dp), the two chambers of the double-rod cylinder above (area
+# piston_area, volume chamber_volume at mid-stroke, varying with the stroke, bulk modulus
+# oil_bulk_modulus), leakage, friction, and the inner force loop of the drive. The cylinder's
+# area, volume and bulk modulus are the actuators' entries above (one source of truth).
+hydraulics:
+  supply_pressure:           # p_s, gauge
+    value: 4.0e+6
+    unit: Pa
+    source: "reference (McGill 1998 report, Hydraulic Manipulator Shoulder Module: 4 MPa supply)"
+  tank_pressure:             # p_t, gauge (return line)
+    value: 0.0
+    unit: Pa
+    source: "assumption (return line at atmospheric pressure; gauge pressures throughout)"
+  valve_flow_gain:           # K_v: Q = K_v x_v sqrt(dp) per metering land, x_v normalised to [-1, 1]
+    value: 8.9e-8
+    unit: m^3/(s*Pa^0.5)
+    source: >-
+      assumption (a small two-stage servo valve rated 10 L/min at 7 MPa valve drop, i.e. 3.5 MPa
+      per land, the rating convention of Merritt, Hydraulic Control Systems, ch. 5:
+      K_v = 1.667e-4 m^3/s / sqrt(3.5e6 Pa); gives a no-load rod speed of 0.33 m/s at 4 MPa)
+  valve_bandwidth:           # natural frequency of the spool's second-order lag
+    value: 200.0
+    unit: Hz
+    source: >-
+      assumption (typical of small flapper-nozzle servo valves, 90 deg phase lag near 200 Hz;
+      Jelali and Kroll, Hydraulic Servo-systems, model the spool as a second-order lag)
+  valve_damping_ratio:       # of the spool's second-order lag (valve_order 2)
+    value: 0.7
+    unit: '1'
+    source: "assumption (Jelali and Kroll: spool damping ratios of about 0.5-0.9)"
+  valve_order:               # 1: first-order spool lag 1/(1 + s/omega_v); 2: second order
+    value: 2
+    unit: '1'
+    source: "assumption (second order, as Jelali and Kroll model a servo valve)"
+  orifice_transition_pressure:  # dp_0 of the regularised root dp / (dp^2 + dp_0^2)^(1/4)
+    value: 2.0e+5
+    unit: Pa
+    source: >-
+      assumption (numerical: keeps the orifice law's slope finite at dp = 0, the laminar
+      region of a real orifice; changes the flow by less than 0.3 % above 2 MPa drop)
+  internal_leakage:          # C_i: laminar leakage across the piston, Q = C_i (p_A - p_B)
+    value: 1.0e-13
+    unit: m^3/(s*Pa)
+    source: >-
+      assumption (Merritt's laminar leakage model; a tight servo-cylinder seal, 0.024 L/min at
+      4 MPa; a locked actuator's force relaxes with time constant V / (2 beta_e C_i) = 345 s)
+  external_leakage:          # C_e: from each chamber to the tank, Q = C_e (p - p_t)
+    value: 0.0
+    unit: m^3/(s*Pa)
+    source: "assumption (Merritt: usually negligible with rod seals in good condition)"
+  coulomb_friction:          # F_c of the seals, F_f = F_c tanh(v / v_s) + b v
+    value: 20.0
+    unit: N
+    source: "assumption (seal friction of a 25 mm servo cylinder, about 1.3 % of the force limit)"
+  friction_smoothing_velocity:  # v_s of the smooth Coulomb zero crossing tanh(v / v_s)
+    value: 0.01
+    unit: m/s
+    source: "assumption (numerical: the friction's slope F_c / v_s = 2000 N s/m stays moderate)"
+  viscous_friction:          # b of the seals and the rod
+    value: 300.0
+    unit: N*s/m
+    source: "assumption (Jelali and Kroll's cylinder friction model; 30 N at 0.1 m/s)"
+  force_loop_rate:           # rate of the drive's inner force loop (a multiple of the control rate)
+    value: 5000.0
+    unit: Hz
+    source: "assumption (a digital servo drive; 5 drive updates per 1 kHz control period)"
+  force_loop_integral_ratio:  # omega_i / omega_c of the drive's PI (0: P plus flow feed-forward)
+    value: 0.0
+    unit: '1'
+    source: >-
+      assumption (the valve-chamber path is an integrator: P on the force error already gives
+      zero steady error; measured tracking error in the README)
+
 sensors:
   length_noise_rms:          # LVDT
     value: 1.0e-5

@@ -44,6 +44,20 @@ _FIELDS: dict[str, tuple[tuple[str, ...], str]] = {
     'actuators.chamber_volume': (('m^3',), 'pos'),
     'actuators.oil_bulk_modulus': (('Pa',), 'pos'),
     'actuators.hold_damping': (('N*s/m',), 'nonneg'),
+    'hydraulics.supply_pressure': (('Pa',), 'pos'),
+    'hydraulics.tank_pressure': (('Pa',), 'nonneg'),
+    'hydraulics.valve_flow_gain': (('m^3/(s*Pa^0.5)',), 'pos'),
+    'hydraulics.valve_bandwidth': (('Hz',), 'pos'),
+    'hydraulics.valve_damping_ratio': (('1',), 'pos'),
+    'hydraulics.valve_order': (('1',), 'order'),
+    'hydraulics.orifice_transition_pressure': (('Pa',), 'pos'),
+    'hydraulics.internal_leakage': (('m^3/(s*Pa)',), 'nonneg'),
+    'hydraulics.external_leakage': (('m^3/(s*Pa)',), 'nonneg'),
+    'hydraulics.coulomb_friction': (('N',), 'nonneg'),
+    'hydraulics.friction_smoothing_velocity': (('m/s',), 'pos'),
+    'hydraulics.viscous_friction': (('N*s/m',), 'nonneg'),
+    'hydraulics.force_loop_rate': (('Hz',), 'pos'),
+    'hydraulics.force_loop_integral_ratio': (('1',), 'nonneg'),
     'sensors.length_noise_rms': (('m',), 'nonneg'),
     'sensors.force_noise_rms': (('N',), 'nonneg'),
     'workspace.angle_limits': (('deg', 'rad'), 'angle_range'),
@@ -79,6 +93,20 @@ class ShoulderParameters:
     chamber_volume: float              # V, each chamber at mid-stroke [m^3]
     oil_bulk_modulus: float            # beta_e [Pa]
     hold_damping: float                # locked actuator's viscous damping [N s/m]
+    supply_pressure: float             # hydraulics: p_s, gauge [Pa]
+    tank_pressure: float               # p_t, gauge [Pa]
+    valve_flow_gain: float             # K_v, Q = K_v x_v sqrt(dp), x_v in [-1, 1] [m^3/(s Pa^0.5)]
+    valve_bandwidth: float             # spool natural frequency [Hz]
+    valve_damping_ratio: float         # spool damping ratio (valve_order 2)
+    valve_order: int                   # 1 or 2
+    orifice_transition_pressure: float  # dp_0 of the regularised root [Pa]
+    internal_leakage: float            # C_i across the piston [m^3/(s Pa)]
+    external_leakage: float            # C_e chamber to tank [m^3/(s Pa)]
+    coulomb_friction: float            # F_c [N]
+    friction_smoothing_velocity: float  # v_s of tanh(v / v_s) [m/s]
+    viscous_friction: float            # b [N s/m]
+    force_loop_rate: float             # the drive's force-loop rate [Hz]
+    force_loop_integral_ratio: float   # omega_i / omega_c of the drive's PI
     length_noise_rms: float            # [m]
     force_noise_rms: float             # [N]
     angle_limits: tuple[float, float]  # [rad], same for theta_x, theta_y, theta_z
@@ -173,6 +201,10 @@ def _convert(name: str, entry: Any, units: tuple[str, ...], kind: str) -> Any:
         raise ParameterError(f'{name}: unit {unit!r} not accepted, expected one of {list(units)}')
     scale = math.pi / 180.0 if unit == 'deg' else 1.0
     v = entry['value']
+    if kind == 'order':
+        if isinstance(v, bool) or v not in (1, 2):
+            raise ParameterError(f'{name}: expected 1 or 2, got {v!r}')
+        return int(v)
     if kind in ('pos', 'nonneg', 'angle'):
         x = _number(name, v) * scale
         if kind == 'pos' and x <= 0.0:
@@ -231,6 +263,14 @@ def parameters_from_dict(tree: Mapping[str, Any], source_file: str = '<dict>') -
     if elo > lo or ehi < hi or max(-elo, ehi) >= math.pi / 2:
         raise ParameterError('plausibility.estimation_limits: must contain the workspace '
                              '(angle_limits) and stay within +-90 deg (the FK branch)')
+    if values['tank_pressure'] >= values['supply_pressure']:
+        raise ParameterError('hydraulics.tank_pressure: must be below supply_pressure')
+    stroke_half = 0.5 * (values['length_limits'][1] - values['length_limits'][0])
+    if values['piston_area'] * stroke_half >= values['chamber_volume']:
+        raise ParameterError(
+            'actuators.chamber_volume: must exceed piston_area x half the stroke '
+            f'({values["piston_area"] * stroke_half:.3g} m^3), or a chamber would vanish at an '
+            'end stop')
     return ShoulderParameters(source_file=source_file, sources=MappingProxyType(sources), **values)
 
 

@@ -15,21 +15,34 @@ moment of locking (the trapped pressures), k = the description's hold_stiffness
 many RK4 steps as the fastest held mode needs (h |lambda|_max <= HOLD_STEP_BOUND). The next
 `step()` with a force command leaves the hold; the force loop starts from the held force.
 
+Actuator models (`actuator_model`): `first_order` (the default, as above), `ideal` (the
+commanded force acts at once; the same as actuator_dynamics False) and `hydraulic`
+(shoulder_sim.hydraulics: per actuator a servo valve, the two chambers' pressures and the rod
+friction, the force closed by the drive's force loop at its own rate on the measured rod force,
+the command its set point). In the hydraulic model the state also holds each actuator's spool
+position and velocity and its chamber pressures; the safe state is the physical one (valve
+command 0: the spool centres, no oil flows, the oil column locks the actuator), and each drive
+period takes as many RK4 steps as the fastest mode needs (h |lambda| <= hydraulics.STEP_BOUND,
+lambda bounded from the orifice slope, the spool and the oil springs on the platform).
+
 A step that would leave the state non-finite, or whose mass matrix is not positive definite
 (a state the model cannot integrate), raises PlantStateError and leaves the state as it was:
 the plant never produces NaN.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from shoulder_description import ShoulderParameters
 from shoulder_kinematics.dynamics import ShoulderDynamics, solve_spd3
+from shoulder_sim import hydraulics as hyd
 
 
 HOLD_STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| of the held platform
+ACTUATOR_MODELS = ('ideal', 'first_order', 'hydraulic')
 
 
 class PlantStateError(RuntimeError):
@@ -46,9 +59,19 @@ class PlantSimulator:
     def __init__(self, params: ShoulderParameters, *, substeps: int = 2,
                  actuator_dynamics: bool = True, noise: bool = False, seed: int = 0,
                  end_stop_stiffness: float = 2.0e6, end_stop_damping: float = 2.0e3,
-                 theta0=(0.0, 0.0, 0.0)):
+                 theta0=(0.0, 0.0, 0.0), actuator_model: str | None = None,
+                 force_loop_crossover_hz: float = 0.0, force_loop_integral_ratio=None,
+                 force_loop_rate_hz=None):
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
+        if actuator_model is None:
+            actuator_model = 'first_order' if actuator_dynamics else 'ideal'
+        if actuator_model not in ACTUATOR_MODELS:
+            raise ValueError(f'actuator_model must be one of {", ".join(ACTUATOR_MODELS)}, '
+                             f'got {actuator_model!r}')
+        self.actuator_model = actuator_model
+        self.hydraulic = actuator_model == 'hydraulic'
+        actuator_dynamics = actuator_model == 'first_order'
         self.params = params
         self.dynamics = ShoulderDynamics(params)
         self.kin = self.dynamics.kinematics
@@ -61,7 +84,7 @@ class PlantSimulator:
         self.rng = np.random.default_rng(seed)
         self.theta = np.array(theta0, dtype=float)
         self.theta_dot = np.zeros(3)
-        self.forces = np.zeros(4)       # actual actuator forces
+        self._forces = np.zeros(4)      # actual actuator forces
         self.time = 0.0
         self.end_stop_active = False
         self.saturated = False
@@ -71,6 +94,46 @@ class PlantSimulator:
         self.hold_forces = None       # F0 [N]
         self.hold_substeps = self.substeps
         self.hold_lambda = 0.0
+        self.valve_saturated = False
+        self.hyd_substeps = 0          # RK4 steps of the last hydraulic control period
+        if self.hydraulic:
+            self._init_hydraulics(force_loop_crossover_hz, force_loop_integral_ratio,
+                                  force_loop_rate_hz, seed)
+
+    # ------------------------------------------------------------------ hydraulic model
+    def _init_hydraulics(self, crossover_hz, integral_ratio, rate_hz, seed):
+        p = self.params
+        self.act = hyd.ActuatorHydraulics.from_parameters(p)
+        rate = float(p.force_loop_rate if rate_hz is None else rate_hz)
+        ratio = float(p.force_loop_integral_ratio if integral_ratio is None else integral_ratio)
+        if not rate > 0.0 or ratio < 0.0 or crossover_hz < 0.0:
+            raise ValueError('force loop: rate must be positive, integral ratio and crossover '
+                             'must not be negative')
+        if crossover_hz > 0.0:
+            wc = 2.0 * math.pi * float(crossover_hz)
+        else:       # the closed loop's lag equals the description's force-loop time constant
+            wc = hyd.crossover_for_lag(self.act, p.force_time_constant, 1.0 / rate)
+        self.loop = hyd.ForceLoop(self.act, wc, rate, ratio, n=4)
+        self.drive_rng = np.random.default_rng([int(seed), 1])   # the drive's own Hall samples
+        self.hyd_state = self.act.rest_state(self._forces)
+        self.valve_command = np.zeros(4)
+
+    def set_hydraulic_forces(self, forces) -> None:
+        """Hydraulic state at rest delivering `forces` (centred spools, drive reset)."""
+        self.hyd_state = self.act.rest_state(np.asarray(forces, dtype=float))
+        self.loop.reset()
+        self.valve_command = np.zeros(4)
+
+    @property
+    def forces(self) -> np.ndarray:
+        """The actual actuator forces (delivered rod forces) [N]."""
+        return self._forces
+
+    @forces.setter
+    def forces(self, value) -> None:
+        self._forces = np.array(value, dtype=float)
+        if self.hydraulic and hasattr(self, 'loop'):
+            self.set_hydraulic_forces(self._forces)
 
     # ------------------------------------------------------------------ safe state
     def hold(self) -> None:
@@ -82,11 +145,16 @@ class PlantSimulator:
         self.holding = True
 
     def hold_eigenvalue(self) -> float:
+        if self.hydraulic:
+            return self._hydraulic_mech_eigenvalue(self.kin.lengths(self.theta))
+        return self._locked_eigenvalue(self.k_hold, self.c_hold)
+
+    def _locked_eigenvalue(self, k_hold, c_hold) -> float:
         """Largest |eigenvalue| of the held platform linearised at the current state [1/s]."""
         j = np.array(self.kin.jacobian_theta(self.theta))
         m, _, _ = self.dynamics.model(self.theta, self.theta_dot)
-        kq = self.k_hold * j.T @ j
-        cq = self.c_hold * j.T @ j
+        kq = j.T @ (np.atleast_1d(k_hold)[:, None] * j) if np.ndim(k_hold) else k_hold * j.T @ j
+        cq = c_hold * j.T @ j
         a = np.block([[np.zeros((3, 3)), np.eye(3)],
                       [-np.linalg.solve(m, kq), -np.linalg.solve(m, cq)]])
         return float(np.abs(np.linalg.eigvals(a)).max())
@@ -138,12 +206,21 @@ class PlantSimulator:
         saturated = bool(np.any(f_cmd != np.asarray(force_command, dtype=float)))
         if not np.all(np.isfinite(f_cmd)):
             raise PlantStateError(f'force command not finite: {force_command!r}')
+        if self.hydraulic:
+            self._step_hydraulic(f_cmd, tau_e, dt, holding=False)
+            self.saturated = saturated
+            return
         f0 = f_cmd.copy() if self.tau_f <= 0.0 else self.forces
         self._integrate(f0, f_cmd, tau_e, dt, self.substeps, holding=False)
         self.saturated = saturated
 
     def step_hold(self, tau_e, dt: float) -> None:
         """Advance by dt [s] in the safe state (valves centred; hold() if not yet held)."""
+        if self.hydraulic:
+            self.hold()
+            self._step_hydraulic(None, tau_e, dt, holding=True)
+            self.saturated = False
+            return
         try:
             if not self.holding:
                 self.hold()
@@ -202,6 +279,98 @@ class PlantSimulator:
         if self.tau_f <= 0.0 and not self.holding:
             f = f_cmd.copy()
         return th, thd, f, stop_any
+
+    # ------------------------------------------------------------------ hydraulic integration
+    def _hydraulic_mech_eigenvalue(self, lengths) -> float:
+        """|lambda|_max of the platform on the locked actuators' oil springs and friction."""
+        return self._locked_eigenvalue(self.act.oil_stiffness(lengths),
+                                       self.act.damping_coefficient())
+
+    def _hyd_derivative(self, th, thd, hs, u, tau_e):
+        ls, _, jt = self.kin._jacobians(float(th[0]), float(th[1]), float(th[2]))
+        j = np.array(jt)
+        ls = np.array(ls)
+        l_dot = j @ thd
+        h_dot = self.act.derivative(hs, u, ls, l_dot)
+        f_total = self.act.rod_force(hs[2], hs[3], l_dot)
+        stop = False
+        if self.k_stop > 0.0:
+            for i, li in enumerate(ls):
+                if li > self.l_max:
+                    f_total[i] -= self.k_stop * (li - self.l_max) + self.c_stop * max(l_dot[i], 0.0)
+                    stop = True
+                elif li < self.l_min:
+                    f_total[i] += self.k_stop * (self.l_min - li) - self.c_stop * min(l_dot[i], 0.0)
+                    stop = True
+        m, v, g = self.dynamics.model(th, thd)
+        theta_ddot = solve_spd3(m, j.T @ f_total - v - g - tau_e)
+        return thd, theta_ddot, h_dot, stop
+
+    def _step_hydraulic(self, f_cmd, tau_e, dt, holding):
+        tau_e = np.asarray(tau_e, dtype=float)
+        was_holding = self.holding
+        self.holding = holding
+        loop = self.loop
+        n_drive = max(1, int(round(dt / loop.dt)))
+        h_d = dt / n_drive
+        th, thd, hs = self.theta, self.theta_dot, self.hyd_state
+        stop_any, valve_sat, total = False, False, 0
+        try:
+            lam_mech = self._hydraulic_mech_eigenvalue(self.kin.lengths(th))
+            for _ in range(n_drive):
+                ls, _, jt = self.kin._jacobians(float(th[0]), float(th[1]), float(th[2]))
+                ls, l_dot = np.array(ls), np.array(jt) @ thd
+                if holding:
+                    u = np.zeros(4)           # valves centred
+                else:
+                    f_meas = self.act.rod_force(hs[2], hs[3], l_dot)
+                    if self.noise:
+                        f_meas = f_meas + self.drive_rng.normal(0.0, self.params.force_noise_rms, 4)
+                    u = loop.update(f_cmd, f_meas, ls, l_dot)
+                    valve_sat = valve_sat or bool(np.any(loop.saturated))
+                x_max = 1.2 * np.maximum(np.abs(hs[0]), np.abs(u))
+                lam = max(self.act.pressure_eigenvalue_bound(ls, x_max),
+                          self.act.spool_eigenvalue(), lam_mech)
+                n = max(1, int(math.ceil(h_d * lam / hyd.STEP_BOUND)))
+                h = h_d / n
+                total += n
+                for _ in range(n):
+                    k1 = self._hyd_derivative(th, thd, hs, u, tau_e)
+                    k2 = self._hyd_derivative(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1],
+                                              hs + 0.5 * h * k1[2], u, tau_e)
+                    k3 = self._hyd_derivative(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1],
+                                              hs + 0.5 * h * k2[2], u, tau_e)
+                    k4 = self._hyd_derivative(th + h * k3[0], thd + h * k3[1], hs + h * k3[2],
+                                              u, tau_e)
+                    th = th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+                    thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+                    hs = hs + (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+                    stop_any = stop_any or k1[3]
+            l_dot = np.array(self.kin.jacobian_theta(th)) @ thd
+            f = self.act.rod_force(hs[2], hs[3], l_dot)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError) as exc:
+            self.holding = was_holding
+            raise PlantStateError(
+                f'cannot integrate from theta = {self.theta.tolist()}, theta_dot = '
+                f'{self.theta_dot.tolist()}: {type(exc).__name__}: {exc}') from exc
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(thd)) and np.all(np.isfinite(hs))
+                and np.all(np.isfinite(f))):
+            self.holding = was_holding
+            raise PlantStateError(
+                f'the step from theta = {self.theta.tolist()}, theta_dot = '
+                f'{self.theta_dot.tolist()} gives a non-finite state')
+        self.theta, self.theta_dot, self.hyd_state, self._forces = th, thd, hs, f
+        self.valve_command = u
+        self.valve_saturated = valve_sat
+        self.hyd_substeps = total
+        self.hold_substeps = total
+        self.end_stop_active = stop_any
+        self.time += dt
+
+    @property
+    def pressures(self) -> tuple[np.ndarray, np.ndarray]:
+        """(p_A, p_B) of the hydraulic model [Pa]."""
+        return self.hyd_state[2].copy(), self.hyd_state[3].copy()
 
     def sense(self) -> SensorSample:
         lengths = self.kin.lengths(self.theta)

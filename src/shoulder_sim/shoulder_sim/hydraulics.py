@@ -1,0 +1,387 @@
+"""Hydraulic actuators: servo valve, cylinder chambers, friction and the drive's force loop.
+
+Pure library (no rclpy). Every number comes from the description (shoulder_description,
+sections `actuators` and `hydraulics`); arrays are per actuator (vectorised over the four).
+
+Model of one actuator (Merritt, *Hydraulic Control Systems*; Jelali and Kroll, *Hydraulic
+Servo-systems*), gauge pressures, x_v the spool position normalised to [-1, 1]:
+
+* spool, second order: x_v'' = omega_v^2 (u - x_v) - 2 zeta_v omega_v x_v'
+  (first order: x_v' = omega_v (u - x_v)); u in [-1, 1] the valve command;
+* critically lapped four-way valve, orifice law with a regularised signed root
+  r(dp) = dp / (dp^2 + dp_0^2)^(1/4) (= sign(dp) sqrt(|dp|) for |dp| >> dp_0, linear through 0):
+  Q_A = K_v (x+ r(p_s - p_A) + x- r(p_A - p_t)),  Q_B = -K_v (x+ r(p_B - p_t) + x- r(p_s - p_B)),
+  x+ = max(x_v, 0), x- = min(x_v, 0); Q_A into chamber A, Q_B into chamber B;
+* chambers, volumes varying with the stroke (l the actuator length, l_m mid-stroke):
+  V_A = V_0 + A_A (l - l_m), V_B = V_0 - A_B (l - l_m),
+  p_A' = beta_e / V_A (Q_A - A_A l' - C_i (p_A - p_B) - C_e (p_A - p_t)),
+  p_B' = beta_e / V_B (Q_B + A_B l' + C_i (p_A - p_B) - C_e (p_B - p_t));
+* rod force (what the Hall-effect sensor measures): F = p_A A_A - p_B A_B - F_c tanh(l' / v_s) - b l'.
+
+With the valve centred (x_v = 0) no oil flows and the actuator is locked by its oil column:
+for small displacements its stiffness is beta_e (A_A^2 / V_A + A_B^2 / V_B), at mid-stroke
+2 beta_e A^2 / V_0, the description's hold_stiffness.
+
+The drive's force loop (ForceLoop) runs at its own rate on the measured rod force, with a
+zero-order hold on the valve command. It commands the load flow that makes
+dF/dt = omega_c e + omega_i integral(e) (e = F_ref - F_measured) plus the flow the rod's
+velocity displaces (the flow feed-forward), divided by the valve's flow gain at the load
+pressure the measured force implies (gain scheduling of the orifice's sqrt). The closed loop is
+then about first order at omega_c, behind the spool's lag and half a drive period (the hold);
+`crossover_for_lag` picks omega_c so that the sum of these lags equals a given time constant.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| bound (as the plant's hold uses)
+
+
+def signed_root(dp, dp0):
+    """Regularised signed square root r(dp) = dp / (dp^2 + dp0^2)^(1/4) [Pa^0.5]."""
+    dp = np.asarray(dp, dtype=float)
+    return dp / np.sqrt(np.sqrt(dp * dp + dp0 * dp0))
+
+
+@dataclass(frozen=True)
+class ActuatorHydraulics:
+    """The hydraulic model of one actuator type (the four are identical)."""
+
+    supply_pressure: float        # p_s [Pa]
+    tank_pressure: float          # p_t [Pa]
+    area_a: float                 # A_A [m^2]
+    area_b: float                 # A_B [m^2]
+    volume_mid: float             # V_0, each chamber at mid-stroke [m^3]
+    stroke_mid: float             # l_m [m]
+    stroke_limits: tuple[float, float]  # [m]
+    bulk_modulus: float           # beta_e [Pa]
+    valve_flow_gain: float        # K_v [m^3/(s Pa^0.5)]
+    valve_bandwidth: float        # omega_v / (2 pi) [Hz]
+    valve_damping_ratio: float    # zeta_v
+    valve_order: int              # 1 or 2
+    transition_pressure: float    # dp_0 [Pa]
+    internal_leakage: float       # C_i [m^3/(s Pa)]
+    external_leakage: float       # C_e [m^3/(s Pa)]
+    coulomb_friction: float       # F_c [N]
+    smoothing_velocity: float     # v_s [m/s]
+    viscous_friction: float       # b [N s/m]
+
+    @classmethod
+    def from_parameters(cls, p) -> 'ActuatorHydraulics':
+        """From ShoulderParameters: the double-rod cylinder (A_A = A_B = piston_area)."""
+        lo, hi = p.length_limits
+        return cls(p.supply_pressure, p.tank_pressure, p.piston_area, p.piston_area,
+                   p.chamber_volume, 0.5 * (lo + hi), (lo, hi), p.oil_bulk_modulus,
+                   p.valve_flow_gain, p.valve_bandwidth, p.valve_damping_ratio,
+                   int(p.valve_order), p.orifice_transition_pressure, p.internal_leakage,
+                   p.external_leakage, p.coulomb_friction, p.friction_smoothing_velocity,
+                   p.viscous_friction)
+
+    # ------------------------------------------------------------------ algebra
+    @property
+    def omega_v(self) -> float:
+        return 2.0 * math.pi * self.valve_bandwidth
+
+    @property
+    def valve_lag(self) -> float:
+        """Low-frequency equivalent delay of the spool [s]: 1/omega_v or 2 zeta/omega_v."""
+        if self.valve_order == 1:
+            return 1.0 / self.omega_v
+        return 2.0 * self.valve_damping_ratio / self.omega_v
+
+    @property
+    def state_size(self) -> int:
+        return 4       # x_v, x_v', p_A, p_B (x_v' stays 0 for a first-order spool)
+
+    def volumes(self, length):
+        d = np.asarray(length, dtype=float) - self.stroke_mid
+        return self.volume_mid + self.area_a * d, self.volume_mid - self.area_b * d
+
+    def flows(self, x, p_a, p_b):
+        """(Q_A, Q_B) into the chambers [m^3/s] for spool positions x (clipped to [-1, 1])."""
+        x = np.clip(x, -1.0, 1.0)
+        xp, xm = np.maximum(x, 0.0), np.minimum(x, 0.0)
+        ps, pt, dp0, kv = self.supply_pressure, self.tank_pressure, self.transition_pressure, \
+            self.valve_flow_gain
+        q_a = kv * (xp * signed_root(ps - p_a, dp0) + xm * signed_root(p_a - pt, dp0))
+        q_b = -kv * (xp * signed_root(p_b - pt, dp0) + xm * signed_root(ps - p_b, dp0))
+        return q_a, q_b
+
+    def friction(self, l_dot):
+        l_dot = np.asarray(l_dot, dtype=float)
+        return self.coulomb_friction * np.tanh(l_dot / self.smoothing_velocity) \
+            + self.viscous_friction * l_dot
+
+    def rod_force(self, p_a, p_b, l_dot):
+        """Delivered rod force [N] (the Hall-effect sensor's quantity)."""
+        return p_a * self.area_a - p_b * self.area_b - self.friction(l_dot)
+
+    def oil_stiffness(self, length):
+        """Stiffness of the locked actuator, beta_e (A_A^2/V_A + A_B^2/V_B) [N/m]."""
+        va, vb = self.volumes(length)
+        return self.bulk_modulus * (self.area_a ** 2 / va + self.area_b ** 2 / vb)
+
+    def rest_state(self, force, length=None):
+        """State (rows x_v, x_v', p_A, p_B; columns actuators) at rest delivering `force`.
+
+        Centred spool; p_A + p_B = p_s + p_t (where a symmetric valve settles) and
+        A_A p_A - A_B p_B = F.
+        """
+        f = np.atleast_1d(np.asarray(force, dtype=float))
+        s = self.supply_pressure + self.tank_pressure
+        p_a = (f + self.area_b * s) / (self.area_a + self.area_b)
+        p_b = s - p_a
+        z = np.zeros_like(f)
+        return np.array([z, z.copy(), p_a, p_b])
+
+    def force_of_state(self, state, l_dot):
+        return self.rod_force(state[2], state[3], l_dot)
+
+    def derivative(self, state, u, length, l_dot):
+        """d state / dt for valve commands u (clipped to [-1, 1]) and rod motion (l, l')."""
+        x, xd, p_a, p_b = state
+        u = np.clip(u, -1.0, 1.0)
+        w = self.omega_v
+        if self.valve_order == 1:
+            x_dot = w * (u - x)
+            xd_dot = np.zeros_like(x)
+        else:
+            x_dot = xd
+            xd_dot = w * w * (u - x) - 2.0 * self.valve_damping_ratio * w * xd
+        q_a, q_b = self.flows(x, p_a, p_b)
+        va, vb = self.volumes(length)
+        q_i = self.internal_leakage * (p_a - p_b)
+        pt, ce = self.tank_pressure, self.external_leakage
+        pa_dot = self.bulk_modulus / va * (q_a - self.area_a * l_dot - q_i - ce * (p_a - pt))
+        pb_dot = self.bulk_modulus / vb * (q_b + self.area_b * l_dot + q_i - ce * (p_b - pt))
+        return np.array([x_dot, xd_dot, pa_dot, pb_dot])
+
+    def pressure_eigenvalue_bound(self, length, x_max):
+        """Upper bound of |d p' / d p| over the chambers [1/s] for spool openings <= x_max.
+
+        The orifice's slope |dQ/dp| = K_v |x| |r'(dp)| <= K_v |x| / sqrt(dp_0) (r' is largest at 0).
+        """
+        va, vb = self.volumes(length)
+        g = self.valve_flow_gain * np.minimum(np.asarray(x_max, dtype=float), 1.0) \
+            / math.sqrt(self.transition_pressure)
+        c = g + self.internal_leakage + self.external_leakage
+        return float(np.max(self.bulk_modulus * c * np.maximum(1.0 / va, 1.0 / vb)))
+
+    def spool_eigenvalue(self) -> float:
+        return self.omega_v
+
+    def damping_coefficient(self) -> float:
+        """Largest slope of the friction force d F_f / d l' [N s/m] (at l' = 0)."""
+        return self.coulomb_friction / self.smoothing_velocity + self.viscous_friction
+
+
+def crossover_for_lag(act: ActuatorHydraulics, time_constant: float, drive_period: float) -> float:
+    """omega_c [rad/s] such that 1/omega_c + spool lag + drive_period/2 = time_constant."""
+    rest = time_constant - act.valve_lag - 0.5 * drive_period
+    if rest <= 0.0:
+        raise ValueError(
+            f'a force-loop lag of {time_constant * 1e3:.3f} ms is not reachable: the spool '
+            f'({act.valve_lag * 1e3:.3f} ms) and the drive hold ({0.5e3 * drive_period:.3f} ms) '
+            'already take it')
+    return 1.0 / rest
+
+
+class ForceLoop:
+    """The drive's force loop, per actuator, on the measured rod force (PI or P + flow ff).
+
+    update() is called once per drive period (1 / rate_hz) and returns the valve commands held
+    until the next call. A real driver whose valves take spool commands calls it at its drive
+    rate with its Hall-effect forces, LVDT lengths and their rate.
+    """
+
+    def __init__(self, act: ActuatorHydraulics, crossover: float, rate_hz: float,
+                 integral_ratio: float = 0.0, n: int = 4, feedforward: bool = True):
+        if not crossover > 0.0 or not rate_hz > 0.0 or integral_ratio < 0.0:
+            raise ValueError('force loop: crossover and rate must be positive, integral_ratio >= 0')
+        self.act = act
+        self.omega_c = float(crossover)
+        self.omega_i = float(integral_ratio) * self.omega_c
+        self.dt = 1.0 / float(rate_hz)
+        self.feedforward = bool(feedforward)
+        self.integral = np.zeros(n)
+        self.saturated = np.zeros(n, dtype=bool)
+
+    def reset(self):
+        self.integral[:] = 0.0
+        self.saturated[:] = False
+
+    def flow_gain(self, f_meas, direction):
+        """K_q: load flow per unit spool opening [m^3/s] at the load pressure F/A (estimated
+        from the measured force, p_A + p_B = p_s + p_t) for the sign of the opening."""
+        a = self.act
+        p_load = np.asarray(f_meas, dtype=float) / (0.5 * (a.area_a + a.area_b))
+        drop = 0.5 * (a.supply_pressure - a.tank_pressure - np.where(direction >= 0.0, p_load,
+                                                                      -p_load))
+        drop = np.maximum(drop, a.transition_pressure)
+        return a.valve_flow_gain * signed_root(drop, a.transition_pressure)
+
+    def feedforward_opening(self, f_meas, length, l_dot):
+        """x_ff = A l' / K_q (symmetric cylinder): the opening whose flow follows the rod."""
+        return self.command(f_meas, f_meas, length, l_dot, integrate=False)
+
+    def command(self, f_ref, f_meas, length, l_dot, integrate=True):
+        a = self.act
+        e = np.asarray(f_ref, dtype=float) - np.asarray(f_meas, dtype=float)
+        va, vb = a.volumes(length)
+        b = a.bulk_modulus
+        k_flow = b * (a.area_a / va + a.area_b / vb)           # dF/dt per unit load flow
+        k_oil = b * (a.area_a ** 2 / va + a.area_b ** 2 / vb)  # dF/dt per unit rod speed
+        rate = self.omega_c * e + self.omega_i * self.integral
+        if self.feedforward:
+            rate = rate + k_oil * np.asarray(l_dot, dtype=float)
+        q_load = rate / k_flow
+        u = q_load / self.flow_gain(f_meas, q_load)
+        u_sat = np.clip(u, -1.0, 1.0)
+        if integrate:
+            self.saturated = u_sat != u
+            if self.omega_i > 0.0:        # conditional integration (anti-windup)
+                grow = ~self.saturated | (np.sign(e) != np.sign(u))
+                self.integral = self.integral + np.where(grow, e * self.dt, 0.0)
+        return u_sat
+
+    def update(self, f_ref, f_meas, length, l_dot):
+        return self.command(f_ref, f_meas, length, l_dot)
+
+    @property
+    def equivalent_lag(self) -> float:
+        """Low-frequency lag of the closed loop [s]: 1/omega_c + spool lag + half a period."""
+        return 1.0 / self.omega_c + self.act.valve_lag + 0.5 * self.dt
+
+    def leakage_rate(self, length=None) -> float:
+        """lambda_l [1/s]: the leakage's relaxation of the force of a blocked, symmetric rod,
+        F' = ... - lambda_l F, lambda_l = beta_e (2 C_i + C_e) / V (at mid-stroke by default)."""
+        a = self.act
+        va, vb = a.volumes(a.stroke_mid if length is None else length)
+        v_eq = 2.0 / (1.0 / va + 1.0 / vb)
+        return float(a.bulk_modulus * (2.0 * a.internal_leakage + a.external_leakage) / v_eq)
+
+    def sampled_response(self, freq_hz, length=None):
+        """Closed-loop F/F_ref of the linearised blocked rod at freq_hz, exact for the sampled
+        loop: the spool and the chambers (F' = G x_v - lambda_l F) under the zero-order hold
+        of the drive, discretised by the matrix exponential, the drive's PI at the samples.
+        Small signal, symmetric cylinder; the gain G cancels against the drive's scheduling."""
+        from scipy.linalg import expm
+        a, t = self.act, self.dt
+        w, z = a.omega_v, a.valve_damping_ratio
+        lam = self.leakage_rate(length)
+        # continuous states (x_v, x_v', F) in units where G = 1, input: the valve command
+        if a.valve_order == 1:
+            ac = np.array([[-w, 0.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, -lam]])
+            bc = np.array([w, 0.0, 0.0])
+        else:
+            ac = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * z * w, 0.0], [1.0, 0.0, -lam]])
+            bc = np.array([0.0, w * w, 0.0])
+        m = np.zeros((4, 4))
+        m[:3, :3], m[:3, 3] = ac * t, bc * t
+        e = expm(m)
+        phi, gam = e[:3, :3], e[:3, 3]
+        # closed loop with the integral state I: u_k = omega_c (r - F) + omega_i I
+        c = np.array([0.0, 0.0, 1.0])
+        acl = np.zeros((4, 4))
+        acl[:3, :3] = phi - np.outer(gam, self.omega_c * c)
+        acl[:3, 3] = gam * self.omega_i
+        acl[3, :3] = -t * c
+        acl[3, 3] = 1.0
+        bcl = np.concatenate([gam * self.omega_c, [t]])
+        out = []
+        for f in np.atleast_1d(np.asarray(freq_hz, dtype=float)):
+            zz = np.exp(2j * math.pi * f * t)
+            out.append(np.concatenate([c, [0.0]]) @ np.linalg.solve(zz * np.eye(4) - acl, bcl))
+        return np.array(out) if np.ndim(freq_hz) else out[0]
+
+    def bandwidth(self, length=None, f_max=None) -> float:
+        """-3 dB frequency [Hz] of sampled_response (bisection above its resonance)."""
+        f_max = f_max or 0.5 / self.dt
+        grid = np.linspace(0.5, f_max, 2000)
+        mag = np.abs(self.sampled_response(grid, length))
+        k = int(np.argmax(mag < 2 ** -0.5))
+        if k == 0:
+            raise ValueError('no -3 dB point below the Nyquist frequency')
+        lo, hi = grid[k - 1], grid[k]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if abs(self.sampled_response(mid, length)) >= 2 ** -0.5:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+
+def rk4(f, y, h, n):
+    """n fixed RK4 steps of y' = f(y)."""
+    for _ in range(n):
+        k1 = f(y)
+        k2 = f(y + 0.5 * h * k1)
+        k3 = f(y + 0.5 * h * k2)
+        k4 = f(y + h * k3)
+        y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return y
+
+
+class RodTestBench:
+    """One or more actuators with a prescribed rod motion l(t) (blocked: constant), with or
+    without the force loop: the library's harness for known-answer tests and bandwidth
+    measurements. Integrates the hydraulic states by RK4 with substeps from the eigenvalue bound.
+    """
+
+    def __init__(self, act: ActuatorHydraulics, loop: ForceLoop | None = None, n: int = 1,
+                 length=None, force=0.0):
+        self.act, self.loop = act, loop
+        self.t = 0.0
+        self.state = act.rest_state(np.full(n, float(force)))
+        self.length = np.full(n, act.stroke_mid if length is None else float(length))
+        self.substeps_taken = 0
+
+    def run(self, duration, dt, *, u=None, f_ref=None, motion=None):
+        """Advance by duration in periods dt (the drive period when a loop runs). u: fixed valve
+        command (no loop); f_ref(t): the loop's set point; motion(t) -> (l, l'): rod motion
+        (None: blocked). Returns times and rod forces at the end of each period."""
+        steps = int(round(duration / dt))
+        ts, fs = np.empty(steps), np.empty((steps, self.state.shape[1]))
+        for k in range(steps):
+            t0 = self.t
+            l0, ld0 = motion(t0) if motion else (self.length, np.zeros_like(self.length))
+            f_meas = self.act.force_of_state(self.state, ld0)
+            if self.loop is not None:
+                cmd = self.loop.update(f_ref(t0), f_meas, l0, ld0)
+            else:
+                cmd = np.broadcast_to(np.asarray(u, float), self.length.shape)
+            x_max = np.maximum(np.abs(self.state[0]), np.abs(cmd)) * 1.2
+            lam = max(self.act.pressure_eigenvalue_bound(l0, x_max), self.act.spool_eigenvalue())
+            n = max(1, int(math.ceil(dt * lam / STEP_BOUND)))
+            h = dt / n
+
+            def f(y):                 # the rod motion at the stage's time (last row)
+                t = y[-1, 0]
+                l, ld = motion(t) if motion else (self.length, np.zeros_like(self.length))
+                d = np.zeros_like(y)
+                d[:-1] = self.act.derivative(y[:-1], cmd, l, ld)
+                d[-1] = 1.0
+                return d
+
+            y = np.vstack([self.state, np.full((1, self.state.shape[1]), t0)])
+            y = rk4(f, y, h, n)
+            self.state = y[:-1]
+            self.substeps_taken += n
+            self.t = t0 + dt
+            l1, ld1 = motion(self.t) if motion else (self.length, np.zeros_like(self.length))
+            self.length = np.asarray(l1, dtype=float)
+            ts[k] = self.t
+            fs[k] = self.act.force_of_state(self.state, ld1)
+        return ts, fs
+
+
+def fit_sine(t, y, freq_hz):
+    """Least-squares amplitude and phase [rad] of y at freq_hz (with an offset)."""
+    w = 2.0 * math.pi * freq_hz
+    a = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    c, *_ = np.linalg.lstsq(a, y, rcond=None)
+    return math.hypot(c[0], c[1]), math.atan2(c[1], c[0])

@@ -157,12 +157,14 @@ hydraulics:
     value: 5000.0
     unit: Hz
     source: "assumption (a digital servo drive; 5 drive updates per 1 kHz control period)"
-  force_loop_integral_ratio:  # omega_i / omega_c of the drive's PI (0: P plus flow feed-forward)
-    value: 0.0
+  force_loop_integral_ratio:  # omega_z / omega_c: the zero of the drive's PI (0: P plus feed-forward)
+    value: 0.02
     unit: '1'
     source: >-
-      assumption (the valve-chamber path is an integrator: P on the force error already gives
-      zero steady error; measured tracking error in the README)
+      assumption (P alone leaves a force error k_oil l' dK_q / (K_q omega_c) when the drive's
+      flow-gain estimate is off by dK_q, e.g. by the friction in the measured force: 2.5 N at
+      0.02 m/s for 0.8 %; a PI zero at 1 Hz removes it in about 0.16 s and changes the closed
+      loop at the 4 Hz impedance by under 2 % in gain, 0.1 deg in phase)
 
 sensors:
   length_noise_rms:          # LVDT

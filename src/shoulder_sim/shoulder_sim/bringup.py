@@ -221,6 +221,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'torque_pulse_end': [p.end for p in pulses] or [0.0],
         'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
+        'actuator_model': scenario.actuator_model,
     }
     controller = {
         **({'input_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),

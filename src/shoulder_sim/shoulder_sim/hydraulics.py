@@ -25,10 +25,15 @@ for small displacements its stiffness is beta_e (A_A^2 / V_A + A_B^2 / V_B), at 
 The drive's force loop (ForceLoop) runs at its own rate on the measured rod force, with a
 zero-order hold on the valve command. It commands the load flow that makes
 dF/dt = omega_c e + omega_i integral(e) (e = F_ref - F_measured) plus the flow the rod's
-velocity displaces (the flow feed-forward), divided by the valve's flow gain at the load
-pressure the measured force implies (gain scheduling of the orifice's sqrt). The closed loop is
-then about first order at omega_c, behind the spool's lag and half a drive period (the hold);
-`crossover_for_lag` picks omega_c so that the sum of these lags equals a given time constant.
+velocity displaces and the leakage at the measured load pressure (the flow feed-forward;
+a real drive takes the leakage coefficients from its identified model), divided by the
+valve's flow gain at the load
+pressure the measured force implies (gain scheduling of the orifice's sqrt). The loop is of
+type 1 (the chambers integrate the flow): its closed-loop lag at low frequency (the error when
+following a ramp, divided by the ramp's rate) is 1/omega_c whatever lags lie inside the loop
+(spool, the drive's hold), so `crossover_for_lag` picks omega_c = 1/T for a given lag T: the
+description's first-order force time constant, which the controller's force-lag compensation
+assumes. Above omega_c the spool's lag shows as a mild resonance (see `sampled_response`).
 """
 from __future__ import annotations
 
@@ -38,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| bound (as the plant's hold uses)
+ACTUATOR_MODELS = ('ideal', 'first_order', 'hydraulic')    # the plant's actuator_model values
 
 
 def signed_root(dp, dp0):
@@ -178,15 +184,16 @@ class ActuatorHydraulics:
         return self.coulomb_friction / self.smoothing_velocity + self.viscous_friction
 
 
-def crossover_for_lag(act: ActuatorHydraulics, time_constant: float, drive_period: float) -> float:
-    """omega_c [rad/s] such that 1/omega_c + spool lag + drive_period/2 = time_constant."""
-    rest = time_constant - act.valve_lag - 0.5 * drive_period
-    if rest <= 0.0:
-        raise ValueError(
-            f'a force-loop lag of {time_constant * 1e3:.3f} ms is not reachable: the spool '
-            f'({act.valve_lag * 1e3:.3f} ms) and the drive hold ({0.5e3 * drive_period:.3f} ms) '
-            'already take it')
-    return 1.0 / rest
+def crossover_for_lag(time_constant: float) -> float:
+    """omega_c [rad/s] whose closed loop lags by time_constant at low frequency: 1/T.
+
+    The loop F' = G x_v (chambers), x_v = G_v(s) e^(-s T_d/2) u (spool, drive hold),
+    u = omega_c e / G is of type 1, so 1 - T(s) = s / omega_c + O(s^2): the closed loop's
+    low-frequency group delay is 1/omega_c, the inner lags enter only at O(s^2).
+    """
+    if not time_constant > 0.0:
+        raise ValueError(f'force-loop lag must be positive, got {time_constant!r}')
+    return 1.0 / time_constant
 
 
 class ForceLoop:
@@ -203,7 +210,8 @@ class ForceLoop:
             raise ValueError('force loop: crossover and rate must be positive, integral_ratio >= 0')
         self.act = act
         self.omega_c = float(crossover)
-        self.omega_i = float(integral_ratio) * self.omega_c
+        # PI: dF/dt = omega_c (e + omega_z integral(e)), its zero omega_z = ratio x omega_c
+        self.omega_i = float(integral_ratio) * self.omega_c ** 2
         self.dt = 1.0 / float(rate_hz)
         self.feedforward = bool(feedforward)
         self.integral = np.zeros(n)
@@ -235,8 +243,10 @@ class ForceLoop:
         k_flow = b * (a.area_a / va + a.area_b / vb)           # dF/dt per unit load flow
         k_oil = b * (a.area_a ** 2 / va + a.area_b ** 2 / vb)  # dF/dt per unit rod speed
         rate = self.omega_c * e + self.omega_i * self.integral
-        if self.feedforward:
-            rate = rate + k_oil * np.asarray(l_dot, dtype=float)
+        if self.feedforward:      # the rod's displaced flow and the leakage at the load pressure
+            lam = b * (2.0 * a.internal_leakage + a.external_leakage) / (2.0 / (1 / va + 1 / vb))
+            rate = rate + k_oil * np.asarray(l_dot, dtype=float) \
+                + lam * np.asarray(f_meas, dtype=float)
         q_load = rate / k_flow
         u = q_load / self.flow_gain(f_meas, q_load)
         u_sat = np.clip(u, -1.0, 1.0)
@@ -252,8 +262,9 @@ class ForceLoop:
 
     @property
     def equivalent_lag(self) -> float:
-        """Low-frequency lag of the closed loop [s]: 1/omega_c + spool lag + half a period."""
-        return 1.0 / self.omega_c + self.act.valve_lag + 0.5 * self.dt
+        """Low-frequency lag (group delay at 0) of the closed loop without leakage [s]: 1/omega_c
+        (type-1 loop; see crossover_for_lag). With leakage lambda_l: 1/(omega_c + lambda_l)."""
+        return 1.0 / self.omega_c
 
     def leakage_rate(self, length=None) -> float:
         """lambda_l [1/s]: the leakage's relaxation of the force of a blocked, symmetric rod,
@@ -263,11 +274,13 @@ class ForceLoop:
         v_eq = 2.0 / (1.0 / va + 1.0 / vb)
         return float(a.bulk_modulus * (2.0 * a.internal_leakage + a.external_leakage) / v_eq)
 
-    def sampled_response(self, freq_hz, length=None):
-        """Closed-loop F/F_ref of the linearised blocked rod at freq_hz, exact for the sampled
-        loop: the spool and the chambers (F' = G x_v - lambda_l F) under the zero-order hold
-        of the drive, discretised by the matrix exponential, the drive's PI at the samples.
-        Small signal, symmetric cylinder; the gain G cancels against the drive's scheduling."""
+    def sampled_closed_loop(self, length=None):
+        """(A_cl, b_cl, c_cl) of the linearised blocked rod's sampled loop, states
+        (x_v, x_v', F, integral of e) at the drive's samples: the spool and the chambers
+        (F' = G x_v - lambda_l F) under the zero-order hold, discretised by the matrix
+        exponential; the drive u_k = omega_c (r - F_k) + omega_i I_k (+ lambda_l F_k, the
+        leakage feed-forward). Small signal, symmetric cylinder; G cancels against the drive's
+        flow-gain scheduling."""
         from scipy.linalg import expm
         a, t = self.act, self.dt
         w, z = a.omega_v, a.valve_damping_ratio
@@ -286,15 +299,22 @@ class ForceLoop:
         # closed loop with the integral state I: u_k = omega_c (r - F) + omega_i I
         c = np.array([0.0, 0.0, 1.0])
         acl = np.zeros((4, 4))
-        acl[:3, :3] = phi - np.outer(gam, self.omega_c * c)
+        k_f = self.omega_c - (lam if self.feedforward else 0.0)
+        acl[:3, :3] = phi - np.outer(gam, k_f * c)
         acl[:3, 3] = gam * self.omega_i
         acl[3, :3] = -t * c
         acl[3, 3] = 1.0
         bcl = np.concatenate([gam * self.omega_c, [t]])
+        return acl, bcl, np.concatenate([c, [0.0]])
+
+    def sampled_response(self, freq_hz, length=None):
+        """Closed-loop F/F_ref at freq_hz of sampled_closed_loop (exact for the sampled loop)."""
+        acl, bcl, ccl = self.sampled_closed_loop(length)
+        t = self.dt
         out = []
         for f in np.atleast_1d(np.asarray(freq_hz, dtype=float)):
             zz = np.exp(2j * math.pi * f * t)
-            out.append(np.concatenate([c, [0.0]]) @ np.linalg.solve(zz * np.eye(4) - acl, bcl))
+            out.append(ccl @ np.linalg.solve(zz * np.eye(4) - acl, bcl))
         return np.array(out) if np.ndim(freq_hz) else out[0]
 
     def bandwidth(self, length=None, f_max=None) -> float:
@@ -379,9 +399,13 @@ class RodTestBench:
         return ts, fs
 
 
-def fit_sine(t, y, freq_hz):
-    """Least-squares amplitude and phase [rad] of y at freq_hz (with an offset)."""
+def fit_sine(t, y, freq_hz, decay=None):
+    """Least-squares amplitude and phase [rad] of y at freq_hz (with an offset, and a transient
+    exp(-decay t) if decay [1/s] is given)."""
     w = 2.0 * math.pi * freq_hz
-    a = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    cols = [np.sin(w * t), np.cos(w * t), np.ones_like(t)]
+    if decay:
+        cols.append(np.exp(-decay * (t - t[0])))
+    a = np.column_stack(cols)
     c, *_ = np.linalg.lstsq(a, y, rcond=None)
     return math.hypot(c[0], c[1]), math.atan2(c[1], c[0])

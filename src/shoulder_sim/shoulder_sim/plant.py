@@ -42,7 +42,7 @@ from shoulder_sim import hydraulics as hyd
 
 
 HOLD_STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| of the held platform
-ACTUATOR_MODELS = ('ideal', 'first_order', 'hydraulic')
+ACTUATOR_MODELS = hyd.ACTUATOR_MODELS
 
 
 class PlantStateError(RuntimeError):
@@ -112,7 +112,7 @@ class PlantSimulator:
         if crossover_hz > 0.0:
             wc = 2.0 * math.pi * float(crossover_hz)
         else:       # the closed loop's lag equals the description's force-loop time constant
-            wc = hyd.crossover_for_lag(self.act, p.force_time_constant, 1.0 / rate)
+            wc = hyd.crossover_for_lag(p.force_time_constant)
         self.loop = hyd.ForceLoop(self.act, wc, rate, ratio, n=4)
         self.drive_rng = np.random.default_rng([int(seed), 1])   # the drive's own Hall samples
         self.hyd_state = self.act.rest_state(self._forces)

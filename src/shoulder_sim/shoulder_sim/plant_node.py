@@ -31,8 +31,8 @@ from std_srvs.srv import Trigger
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.rotation import base_from_generalized_torque
-from shoulder_sim.hardware_interface import HardwareInterface, HardwareSample
-from shoulder_sim.plant import PlantSimulator, PlantStateError, hold_force
+from shoulder_sim.hardware_interface import HardwareError, HardwareInterface, HardwareSample
+from shoulder_sim.plant import ACTUATOR_MODELS, PlantSimulator, PlantStateError, hold_force
 from shoulder_sim.scenario import TorquePulse, pulses_torque
 
 
@@ -47,6 +47,22 @@ class PlantNode(HardwareInterface):
         self.substeps = d(self, 'substeps', 2, 'RK4 steps per control period', int_range_=(1, 100))
         self.act = d(self, 'actuator_dynamics', True,
                      'model the first-order force loop (bandwidth from the description)')
+        self.actuator_model = d(
+            self, 'actuator_model', 'first_order',
+            'actuator model: first_order (the force loop as a first-order lag, bandwidth from the '
+            'description) | ideal (the command acts at once) | hydraulic (servo valves, chamber '
+            'pressures, friction and the drive force loop, shoulder_sim.hydraulics)',
+            additional='one of: ideal, first_order, hydraulic')
+        self.fl_crossover = d(self, 'force_loop_crossover_hz', 0.0,
+                              'hydraulic: crossover omega_c / 2 pi of the drive force loop [Hz]; '
+                              '0: derived so that its lag equals the description force_bandwidth',
+                              float_range_=(0.0, 2000.0))
+        self.fl_ratio = d(self, 'force_loop_integral_ratio', -1.0,
+                          'hydraulic: omega_i / omega_c of the drive PI; -1: the description',
+                          float_range_=(-1.0, 10.0))
+        self.fl_rate = d(self, 'force_loop_rate_hz', 0.0,
+                         'hydraulic: rate of the drive force loop [Hz]; 0: the description',
+                         float_range_=(0.0, 100000.0))
         self.noise = d(self, 'sensor_noise', False, 'add seeded Gaussian noise to lengths and forces')
         self.seed = d(self, 'noise_seed', 0, 'seed of the sensor noise', int_range_=(0, 2**31 - 1))
         self.duration = d(self, 'duration', 0.0, 'stop stepping at this sim time [s]; 0: never',
@@ -60,6 +76,14 @@ class PlantNode(HardwareInterface):
         p_rise = d(self, 'torque_pulse_rise_time', [0.0], 'rise/fall time per pulse [s]')
         if self.mode not in ('lockstep', 'realtime'):
             raise ri.fatal(self, f'mode must be lockstep or realtime, got {self.mode!r}')
+        if self.actuator_model not in ACTUATOR_MODELS:
+            raise ri.fatal(self, f'actuator_model must be one of {", ".join(ACTUATOR_MODELS)}, '
+                                 f'got {self.actuator_model!r}')
+        if not self.act and self.actuator_model != 'first_order':
+            raise ri.fatal(self, f'actuator_dynamics false (the ideal model) contradicts '
+                                 f'actuator_model {self.actuator_model!r}: set only one')
+        if not self.act:
+            self.actuator_model = 'ideal'
         if len(self.theta0) != 3:
             raise ri.fatal(self, 'initial_theta must have 3 values')
         self.pulses = self._pulses(p_start, p_end, p_tau, p_rise)
@@ -76,7 +100,7 @@ class PlantNode(HardwareInterface):
         self.create_timer(0.02, self.autostart_check)
         self.get_logger().info(
             f'plant: mode {self.mode}, {self.rate:g} Hz, {self.substeps} RK4 substeps, actuator '
-            f'dynamics {"on" if self.act else "off"}, sensor noise '
+            f'model {self.actuator_model}, sensor noise '
             f'{"on (seed %d)" % self.seed if self.noise else "off"}, {len(self.pulses)} torque '
             f'pulse(s), duration {self.duration:g} s; '
             f'{"waiting for a command publisher" if self.autostart else "waiting for sim/start"}')
@@ -101,10 +125,23 @@ class PlantNode(HardwareInterface):
 
     # ------------------------------------------------------------------ hardware
     def configure_hardware(self):
-        self.sim = PlantSimulator(self.params, substeps=self.substeps,
-                                  actuator_dynamics=self.act, noise=self.noise, seed=self.seed,
-                                  theta0=self.theta0)
+        try:
+            self.sim = PlantSimulator(
+                self.params, substeps=self.substeps, actuator_model=self.actuator_model,
+                noise=self.noise, seed=self.seed, theta0=self.theta0,
+                force_loop_crossover_hz=self.fl_crossover,
+                force_loop_integral_ratio=None if self.fl_ratio < 0.0 else self.fl_ratio,
+                force_loop_rate_hz=self.fl_rate or None)
+        except ValueError as exc:
+            raise HardwareError(f'plant model: {exc}') from exc
         self.sim.forces = hold_force(self.params, self.theta0)
+        if self.sim.hydraulic:
+            lp = self.sim.loop
+            self.get_logger().info(
+                f'hydraulic actuators: drive force loop at {1.0 / lp.dt:g} Hz, crossover '
+                f'{lp.omega_c / (2 * np.pi):.1f} Hz, integral ratio {lp.omega_i / lp.omega_c:g}, '
+                f'equivalent lag {lp.equivalent_lag * 1e3:.3f} ms, -3 dB bandwidth '
+                f'{lp.bandwidth():.1f} Hz (blocked rod, linear)')
         self.k = 0
         self.finished = False
 
@@ -141,6 +178,9 @@ class PlantNode(HardwareInterface):
         c['saturated_steps'] += int(self.sim.saturated)
         c['end_stop_steps'] += int(self.sim.end_stop_active)
         c['hold_steps'] += int(self.sim.holding)
+        if self.sim.hydraulic:
+            c['valve_saturated_steps'] = c.get('valve_saturated_steps', 0) + int(
+                self.sim.valve_saturated)
         if self.duration > 0.0 and self.k * self.dt >= self.duration - 1e-12:
             self.finished = True
             self.get_logger().info(f'simulation finished at t = {self.k * self.dt:.3f} s '
@@ -198,6 +238,12 @@ class PlantNode(HardwareInterface):
         if self.sim is not None:
             values['theta'] = ','.join(f'{x:.6f}' for x in self.sim.theta)
             values['holding'] = self.sim.holding
+            values['actuator_model'] = self.sim.actuator_model
+            if self.sim.hydraulic:
+                p_a, p_b = self.sim.pressures
+                values['pressure_a'] = ','.join(f'{x:.0f}' for x in p_a)
+                values['pressure_b'] = ','.join(f'{x:.0f}' for x in p_b)
+                values['rk4_steps_per_period'] = self.sim.hyd_substeps
         return values
 
 

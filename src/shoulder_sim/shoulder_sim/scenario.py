@@ -17,6 +17,7 @@ from typing import Any, Mapping
 
 import yaml
 from shoulder_kinematics.rotation import AXES
+from shoulder_sim.hydraulics import ACTUATOR_MODELS
 
 PACKAGE = 'shoulder_sim'
 
@@ -62,6 +63,7 @@ class Scenario:
     desired_inertia: tuple[float, float, float]  # diagonal of M_D [kg m^2]
     noise_enabled: bool
     noise_seed: int
+    actuator_model: str = 'first_order'   # plant.actuator_model
     source_file: str = ''
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
@@ -83,7 +85,7 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
-        'impedance', 'sensor_noise'}
+        'impedance', 'sensor_noise', 'plant'}
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -186,13 +188,19 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     seed = noise.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f'sensor_noise.seed: expected a non-negative integer, got {seed!r}')
+    plant = _mapping('plant', top.get('plant', {}), {'actuator_model'}, set())
+    actuator_model = plant.get('actuator_model', 'first_order')
+    if actuator_model not in ACTUATOR_MODELS:
+        raise ScenarioError(f'plant.actuator_model: expected one of {", ".join(ACTUATOR_MODELS)}, '
+                            f'got {actuator_model!r}')
     desc = top.get('description', '')
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
-                    noise_seed=seed, source_file=source_file, raw=dict(top))
+                    noise_seed=seed, actuator_model=actuator_model, source_file=source_file,
+                    raw=dict(top))
 
 
 def scenario_directory() -> str:

@@ -221,11 +221,13 @@ class ForceLoop:
         self.integral[:] = 0.0
         self.saturated[:] = False
 
-    def flow_gain(self, f_meas, direction):
-        """K_q: load flow per unit spool opening [m^3/s] at the load pressure F/A (estimated
-        from the measured force, p_A + p_B = p_s + p_t) for the sign of the opening."""
+    def flow_gain(self, f_meas, direction, l_dot=0.0):
+        """K_q: load flow per unit spool opening [m^3/s] at the load pressure (F + F_f(l'))/A
+        (estimated from the measured force and the friction model, p_A + p_B = p_s + p_t)
+        for the sign of the opening."""
         a = self.act
-        p_load = np.asarray(f_meas, dtype=float) / (0.5 * (a.area_a + a.area_b))
+        p_load = (np.asarray(f_meas, dtype=float) + a.friction(l_dot)) \
+            / (0.5 * (a.area_a + a.area_b))
         drop = 0.5 * (a.supply_pressure - a.tank_pressure - np.where(direction >= 0.0, p_load,
                                                                       -p_load))
         drop = np.maximum(drop, a.transition_pressure)
@@ -248,7 +250,7 @@ class ForceLoop:
             rate = rate + k_oil * np.asarray(l_dot, dtype=float) \
                 + lam * np.asarray(f_meas, dtype=float)
         q_load = rate / k_flow
-        u = q_load / self.flow_gain(f_meas, q_load)
+        u = q_load / self.flow_gain(f_meas, q_load, l_dot)
         u_sat = np.clip(u, -1.0, 1.0)
         if integrate:
             self.saturated = u_sat != u

@@ -479,3 +479,56 @@ def test_plant_holds_still_with_hold_force(params):
 def test_substeps_validated(params):
     with pytest.raises(ValueError, match='substeps'):
         PlantSimulator(params, substeps=0)
+
+
+# ---------------------------------------------------------------------------- actuator models
+def test_actuator_model_selection(params):
+    with pytest.raises(ValueError, match='actuator_model must be one of'):
+        PlantSimulator(params, actuator_model='magic')
+    assert PlantSimulator(params).actuator_model == 'first_order'
+    assert PlantSimulator(params, actuator_dynamics=False).actuator_model == 'ideal'
+    # first_order is the default and ideal is actuator_dynamics False: the same trajectories
+    for kw_a, kw_b in (({}, {'actuator_model': 'first_order'}),
+                       ({'actuator_dynamics': False}, {'actuator_model': 'ideal'})):
+        a, b = PlantSimulator(params, **kw_a), PlantSimulator(params, **kw_b)
+        for sim in (a, b):
+            sim.forces = hold_force(params, (0.0, 0.0, 0.0))
+            for _ in range(20):
+                sim.step([40.0, -30.0, 20.0, -10.0], [0.1, 0.0, -0.1], 1e-3)
+        assert np.array_equal(a.theta, b.theta) and np.array_equal(a.forces, b.forces)
+
+
+def test_hydraulic_plant_at_rest_delivers_the_hold_forces(params):
+    sim = PlantSimulator(params, actuator_model='hydraulic')
+    f0 = hold_force(params, (0.0, 0.0, 0.0))
+    sim.forces = f0
+    for _ in range(5):
+        sim.step(f0, np.zeros(3), 1e-3)
+    # the drive's PI and the rest state agree: no force error beyond the linearisation
+    np.testing.assert_allclose(sim.forces, f0, atol=1e-6 * params.force_limits[1])
+    assert np.abs(sim.theta).max() < 1e-9
+    assert sim.hyd_substeps >= 5                # one RK4 step per drive period at least
+
+
+def test_hydraulic_safe_state_locks_the_oil_column(params):
+    """Valve command 0: the spools centre, the platform stays where it was locked; an external
+    torque deflects it by (J^T K J)^-1 tau with the oil columns' stiffness K (mid-stroke: the
+    description's hold_stiffness); tolerance: the pressures' linearisation (A dl / V, 1e-4) and
+    gravity's own stiffness against the oil's (m g h / (J^T K J), 1e-4)."""
+    # without leakage: with it the loaded piston also creeps (C_i dp / A), a slow drift
+    sim = PlantSimulator(dataclasses.replace(params, internal_leakage=0.0),
+                         actuator_model='hydraulic')
+    f0 = hold_force(params, (0.0, 0.0, 0.0))
+    sim.forces = f0
+    for _ in range(10):
+        sim.step(f0, np.zeros(3), 1e-3)
+    th0 = sim.theta.copy()
+    tau = np.array([2.0, -1.0, 0.5])
+    for _ in range(300):
+        sim.step_hold(tau, 1e-3)
+    assert sim.holding and np.abs(sim.valve_command).max() == 0.0
+    assert np.abs(sim.hyd_state[0]).max() < 1e-6          # spools centred
+    j = np.array(sim.kin.jacobian_theta(th0))
+    k = sim.act.oil_stiffness(sim.kin.lengths(th0))
+    expected = np.linalg.solve(j.T @ (k[:, None] * j), -tau)    # tau_e enters with a minus
+    np.testing.assert_allclose(sim.theta - th0, expected, rtol=1e-3, atol=1e-9)

@@ -433,3 +433,19 @@ def test_file_with_a_bad_value_names_the_key(tmp_path):
     empty.write_text('', encoding='utf-8')
     with pytest.raises(ScenarioError, match='expected a mapping'):
         load_scenario(str(empty))
+
+
+def test_plant_actuator_model_is_optional_and_validated():
+    from shoulder_sim.scenario import ScenarioError, scenario_from_dict
+    base = {'name': 'x', 'duration': 1.0,
+            'reference': {'waypoints': [{'time': 0.0, 'position': [0.0, 0.0, 0.0]}]},
+            'impedance': {'natural_frequency_hz': 4.0, 'damping_ratio': 0.5}}
+    assert scenario_from_dict(base).actuator_model == 'first_order'
+    assert scenario_from_dict({**base, 'plant': {'actuator_model': 'hydraulic'}}) \
+        .actuator_model == 'hydraulic'
+    with pytest.raises(ScenarioError, match='plant.actuator_model: expected one of'):
+        scenario_from_dict({**base, 'plant': {'actuator_model': 'magic'}})
+    with pytest.raises(ScenarioError, match='plant.valves: unknown key'):
+        scenario_from_dict({**base, 'plant': {'valves': 1}})
+    with pytest.raises(ScenarioError, match='plant: expected a mapping'):
+        scenario_from_dict({**base, 'plant': 'hydraulic'})

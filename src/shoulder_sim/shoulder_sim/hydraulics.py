@@ -26,7 +26,10 @@ The drive's force loop (ForceLoop) runs at its own rate on the measured rod forc
 zero-order hold on the valve command. It commands the load flow that makes
 dF/dt = omega_c e + omega_i integral(e) (e = F_ref - F_measured) plus the flow the rod's
 velocity displaces and the leakage at the measured load pressure (the flow feed-forward;
-a real drive takes the leakage coefficients from its identified model), divided by the
+a real drive takes the leakage coefficients from its identified model), plus, from the rod's
+acceleration (backward difference of its speed), the flow the valve's lag would miss and the
+friction's rate of change (without these the force lags the rod's motion by
+(k_oil T_v + dF_f/dl') l'' / omega_c: an added inertia of about 20 kg per actuator), divided by the
 valve's flow gain at the load
 pressure the measured force implies (gain scheduling of the orifice's sqrt). The loop is of
 type 1 (the chambers integrate the flow): its closed-loop lag at low frequency (the error when
@@ -205,7 +208,8 @@ class ForceLoop:
     """
 
     def __init__(self, act: ActuatorHydraulics, crossover: float, rate_hz: float,
-                 integral_ratio: float = 0.0, n: int = 4, feedforward: bool = True):
+                 integral_ratio: float = 0.0, n: int = 4, feedforward: bool = True,
+                 acceleration_feedforward: bool = True):
         if not crossover > 0.0 or not rate_hz > 0.0 or integral_ratio < 0.0:
             raise ValueError('force loop: crossover and rate must be positive, integral_ratio >= 0')
         self.act = act
@@ -214,12 +218,21 @@ class ForceLoop:
         self.omega_i = float(integral_ratio) * self.omega_c ** 2
         self.dt = 1.0 / float(rate_hz)
         self.feedforward = bool(feedforward)
+        self.acceleration_feedforward = bool(acceleration_feedforward)
         self.integral = np.zeros(n)
         self.saturated = np.zeros(n, dtype=bool)
+        self.l_dot_prev = None        # the previous update's rod speed (for l'')
 
     def reset(self):
         self.integral[:] = 0.0
         self.saturated[:] = False
+        self.l_dot_prev = None
+
+    @property
+    def flow_lag(self) -> float:
+        """Delay of the feed-forward flow behind the rod [s]: the spool's lag, half a period of
+        the hold and half a period of the backward difference that gives l''."""
+        return self.act.valve_lag + self.dt
 
     def flow_gain(self, f_meas, direction, l_dot=0.0):
         """K_q: load flow per unit spool opening [m^3/s] at the load pressure (F + F_f(l'))/A
@@ -245,14 +258,22 @@ class ForceLoop:
         k_flow = b * (a.area_a / va + a.area_b / vb)           # dF/dt per unit load flow
         k_oil = b * (a.area_a ** 2 / va + a.area_b ** 2 / vb)  # dF/dt per unit rod speed
         rate = self.omega_c * e + self.omega_i * self.integral
-        if self.feedforward:      # the rod's displaced flow and the leakage at the load pressure
+        l_dot = np.asarray(l_dot, dtype=float)
+        if self.feedforward:
+            # the rod's displaced flow, the leakage at the load pressure, and (from l'') the
+            # flow's lag behind the rod and the friction's rate of change
             lam = b * (2.0 * a.internal_leakage + a.external_leakage) / (2.0 / (1 / va + 1 / vb))
-            rate = rate + k_oil * np.asarray(l_dot, dtype=float) \
-                + lam * np.asarray(f_meas, dtype=float)
+            rate = rate + k_oil * l_dot + lam * np.asarray(f_meas, dtype=float)
+            if self.acceleration_feedforward and self.l_dot_prev is not None:
+                l_ddot = (l_dot - self.l_dot_prev) / self.dt
+                slope = a.coulomb_friction / a.smoothing_velocity \
+                    / np.cosh(l_dot / a.smoothing_velocity) ** 2 + a.viscous_friction
+                rate = rate + (k_oil * self.flow_lag + slope) * l_ddot
         q_load = rate / k_flow
         u = q_load / self.flow_gain(f_meas, q_load, l_dot)
         u_sat = np.clip(u, -1.0, 1.0)
         if integrate:
+            self.l_dot_prev = l_dot.copy()
             self.saturated = u_sat != u
             if self.omega_i > 0.0:        # conditional integration (anti-windup)
                 grow = ~self.saturated | (np.sign(e) != np.sign(u))

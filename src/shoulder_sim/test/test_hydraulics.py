@@ -363,10 +363,15 @@ def tol_static(step, act):
 
 
 def test_flow_feedforward_follows_a_moving_rod(params, act):
-    """Rod moved sinusoidally (5 mm, 2 Hz), constant set point 300 N. Without the feed-forward
-    the oil spring k = 2 beta A^2/V turns the rod's speed into a force error of about
-    k l' / omega_c; with it the error is what the spool's lag and the friction's rate leave,
-    at most (k T_v + b + F_c / v_s) |l''| / omega_c."""
+    """Rod moved sinusoidally (5 mm, 2 Hz), constant set point 300 N.
+    * Without feed-forward the oil spring k = beta (A^2/V_A + A^2/V_B) turns the rod's speed
+      into a force error of about k l' / omega_c (530 N here).
+    * With the velocity term only, the feed-forward flow lags the rod by the spool's lag, the
+      hold and the difference (T_ff = flow_lag), and the friction changes with l': the error
+      is about (k T_ff + dF_f/dl') l'' / omega_c, at most with the friction's largest slope.
+    * With the acceleration term as well the lag's first-order part is gone; what is left is
+      of second order in omega T_ff (0.016) and from the Coulomb friction's curvature and the
+      valve's flow-gain switch at the reversals: a tenth of the velocity-only error at most."""
     amp, freq = 0.005, 2.0
     w = 2 * math.pi * freq
 
@@ -375,16 +380,17 @@ def test_flow_feedforward_follows_a_moving_rod(params, act):
                 np.array([amp * w * math.cos(w * t)]))
 
     errs = {}
-    for ff in (True, False):
-        loop = _loop(params, act, feedforward=ff)
+    for name, kw in (('none', {'feedforward': False}),
+                     ('velocity', {'acceleration_feedforward': False}), ('full', {})):
+        loop = _loop(params, act, **kw)
         bench = hy.RodTestBench(act, loop, n=1, force=300.0)
-        ts, fs = bench.run(0.75, loop.dt, f_ref=lambda t: np.array([300.0]), motion=motion)
-        m = ts > 0.25
-        errs[ff] = np.abs(fs[m, 0] - 300.0).max()
+        ts, fs = bench.run(1.0, loop.dt, f_ref=lambda t: np.array([300.0]), motion=motion)
+        m = ts > 0.5
+        errs[name] = np.abs(fs[m, 0] - 300.0).max()
+    loop = _loop(params, act)
     k = act.oil_stiffness(act.stroke_mid)
-    wc = _loop(params, act).omega_c
-    bound = (k * (act.valve_lag + _loop(params, act).dt) + act.damping_coefficient()) \
-        * amp * w * w / wc \
-        + 300.0 * _loop(params, act).leakage_rate() / wc
-    assert errs[True] <= bound
-    assert errs[False] >= 0.5 * k * amp * w / wc
+    wc = loop.omega_c
+    assert errs['none'] >= 0.5 * k * amp * w / wc
+    lag_only = k * loop.flow_lag * amp * w * w / wc
+    assert lag_only <= errs['velocity'] <= lag_only + act.damping_coefficient() * amp * w * w / wc
+    assert errs['full'] <= 0.1 * errs['velocity']

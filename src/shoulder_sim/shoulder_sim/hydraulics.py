@@ -111,12 +111,14 @@ class ActuatorHydraulics:
 
     def flows(self, x, p_a, p_b):
         """(Q_A, Q_B) into the chambers [m^3/s] for spool positions x (clipped to [-1, 1])."""
-        x = np.clip(x, -1.0, 1.0)
+        x = np.minimum(np.maximum(x, -1.0), 1.0)
         xp, xm = np.maximum(x, 0.0), np.minimum(x, 0.0)
-        ps, pt, dp0, kv = self.supply_pressure, self.tank_pressure, self.transition_pressure, \
-            self.valve_flow_gain
-        q_a = kv * (xp * signed_root(ps - p_a, dp0) + xm * signed_root(p_a - pt, dp0))
-        q_b = -kv * (xp * signed_root(p_b - pt, dp0) + xm * signed_root(ps - p_b, dp0))
+        ps, pt, kv = self.supply_pressure, self.tank_pressure, self.valve_flow_gain
+        # the four metering lands' drops at once: P->A, A->T, B->T, P->B
+        r = signed_root(np.array([ps - p_a, p_a - pt, p_b - pt, ps - p_b]),
+                        self.transition_pressure)
+        q_a = kv * (xp * r[0] + xm * r[1])
+        q_b = -kv * (xp * r[2] + xm * r[3])
         return q_a, q_b
 
     def friction(self, l_dot):
@@ -152,7 +154,7 @@ class ActuatorHydraulics:
     def derivative(self, state, u, length, l_dot):
         """d state / dt for valve commands u (clipped to [-1, 1]) and rod motion (l, l')."""
         x, xd, p_a, p_b = state
-        u = np.clip(u, -1.0, 1.0)
+        u = np.minimum(np.maximum(u, -1.0), 1.0)
         w = self.omega_v
         if self.valve_order == 1:
             x_dot = w * (u - x)

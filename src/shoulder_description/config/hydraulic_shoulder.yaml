@@ -158,14 +158,14 @@ hydraulics:
     unit: Hz
     source: "assumption (a digital servo drive; 5 drive updates per 1 kHz control period)"
   force_loop_integral_ratio:  # omega_z / omega_c: the zero of the drive's PI (0: P plus feed-forward)
-    value: 0.02
+    value: 0.005
     unit: '1'
     source: >-
       assumption (P alone leaves a force error k_oil l' dK_q / (K_q omega_c) when the drive's
-      flow-gain estimate is off by dK_q, e.g. by the friction in the measured force: 2.5 N at
-      0.02 m/s for 0.8 %; a PI zero at 1 Hz removes it in about 0.16 s and changes the closed
-      loop at the 4 Hz impedance by under 2 % in gain, 0.1 deg in phase)
-
+      flow-gain estimate is off by dK_q (2.5 N at 0.02 m/s for 0.8 %); a PI zero at 0.25 Hz
+      removes such slow errors in about 0.6 s and changes the closed loop at the 4 Hz
+      impedance by 0.15 % in gain; with a zero at 1 Hz (0.6 %) theta_x's overshoot in a
+      noise-free contact_release_hydraulic was 13.7 % instead of 14.6 % with P alone)
 sensors:
   length_noise_rms:          # LVDT
     value: 1.0e-5

@@ -90,7 +90,7 @@ def test_default_file_loads(params, default_tree):
     # every field's source is kept, keyed by its dotted name
     assert params.sources['body.mass'] == b['mass']['source']
     assert params.sources['workspace.angle_limits'] == lim['source']
-    assert len(params.sources) == 22
+    assert len(params.sources) == 22 + len(default_tree['hydraulics'])   # + hydraulics
     pl = default_tree['plausibility']
     assert params.noise_sigmas == pl['noise_sigmas']['value']
     assert params.torque_margin == pl['torque_margin']['value']

@@ -434,3 +434,80 @@ def fit_sine(t, y, freq_hz, decay=None):
     a = np.column_stack(cols)
     c, *_ = np.linalg.lstsq(a, y, rcond=None)
     return math.hypot(c[0], c[1]), math.atan2(c[1], c[0])
+
+
+def measure(params, *, plant_steps: int = 300) -> dict:
+    """The force loop's figures of merit with the description's numbers: the linear model's
+    -3 dB point, the simulated small-signal gains (blocked rod, 1 N sines) around it, the
+    force error on a moving rod (5 mm, 2 Hz, 300 N) and the plant's cost per control step."""
+    import time
+    from shoulder_sim.plant import PlantSimulator, hold_force
+    act = ActuatorHydraulics.from_parameters(params)
+    rate = params.force_loop_rate
+    loop = ForceLoop(act, crossover_for_lag(params.force_time_constant), rate,
+                     params.force_loop_integral_ratio, n=1)
+    f3 = loop.bandwidth()
+    z = np.linalg.eigvals(loop.sampled_closed_loop()[0])
+    z_slow = z[np.argmin(np.abs(z - 1.0))].real
+    decay = -math.log(z_slow) / loop.dt if 0.0 < z_slow < 1.0 else None
+    gains = {}
+    for f in (5.0, 50.0, 0.9 * f3, f3, 1.1 * f3):
+        loop.reset()
+        bench = RodTestBench(act, loop, n=1, force=0.0)
+        ts, fs = bench.run(0.05 + 4.0 / f, loop.dt,
+                           f_ref=lambda t: np.array([math.sin(2 * math.pi * f * t)]))
+        m = ts > 0.05
+        gains[f] = fit_sine(ts[m], fs[m, 0], f, decay)[0]
+    fk = sorted(gains)
+    f3_sim = next((fk[i] + (2 ** -0.5 - gains[fk[i]]) * (fk[i + 1] - fk[i])
+                   / (gains[fk[i + 1]] - gains[fk[i]])
+                   for i in range(len(fk) - 1)
+                   if gains[fk[i]] >= 2 ** -0.5 > gains[fk[i + 1]]), float('nan'))
+    amp, w = 0.005, 2 * math.pi * 2.0
+    loop.reset()
+    bench = RodTestBench(act, loop, n=1, force=300.0)
+    ts, fs = bench.run(1.0, loop.dt, f_ref=lambda t: np.array([300.0]),
+                       motion=lambda t: (np.array([act.stroke_mid + amp * math.sin(w * t)]),
+                                         np.array([amp * w * math.cos(w * t)])))
+    err = fs[ts > 0.5, 0] - 300.0
+    cost = {}
+    for model in ('first_order', 'hydraulic'):
+        sim = PlantSimulator(params, actuator_model=model)
+        f0 = hold_force(params, (0.0, 0.0, 0.0))
+        sim.forces = f0
+        t0 = time.perf_counter()
+        for k in range(plant_steps):
+            sim.step(f0 + 20.0 * math.sin(0.05 * k), np.zeros(3), 1e-3)
+        cost[model] = (time.perf_counter() - t0) / plant_steps
+    t4 = loop.sampled_response(4.0)
+    return {'crossover_hz': loop.omega_c / (2 * math.pi), 'bandwidth_hz': f3,
+            'bandwidth_sim_hz': f3_sim, 'gains': gains, 'gain_4hz': abs(t4),
+            'phase_4hz_deg': math.degrees(float(np.angle(t4))),
+            'moving_rod_rms_n': float(np.sqrt(np.mean(err ** 2))),
+            'moving_rod_max_n': float(np.abs(err).max()), 'cost_s': cost}
+
+
+def main(argv=None) -> int:
+    import sys
+    from shoulder_description import load_parameters
+    args = sys.argv[1:] if argv is None else argv
+    params = load_parameters(args[0] if args else None)
+    m = measure(params)
+    print(f'hydraulics: drive force loop at {params.force_loop_rate:g} Hz, crossover '
+          f'{m["crossover_hz"]:.1f} Hz, PI zero ratio {params.force_loop_integral_ratio:g}')
+    print(f'hydraulics: -3 dB bandwidth (blocked rod, small signal): linear sampled model '
+          f'{m["bandwidth_hz"]:.1f} Hz, simulated sine responses {m["bandwidth_sim_hz"]:.1f} Hz')
+    print('hydraulics: simulated gains ' + ', '.join(f'{f:.1f} Hz: {g:.4f}'
+                                                    for f, g in sorted(m['gains'].items())))
+    print(f'hydraulics: at 4 Hz |T| = {m["gain_4hz"]:.4f}, phase {m["phase_4hz_deg"]:.2f} deg '
+          f'(first order at the same lag: {math.degrees(-math.atan(8 * math.pi * params.force_time_constant)):.2f} deg)')
+    print(f'hydraulics: moving rod (5 mm, 2 Hz) at 300 N: force error RMS '
+          f'{m["moving_rod_rms_n"]:.2f} N, max {m["moving_rod_max_n"]:.2f} N')
+    print(f'hydraulics: plant cost per 1 kHz control step: first_order '
+          f'{m["cost_s"]["first_order"] * 1e3:.2f} ms, hydraulic '
+          f'{m["cost_s"]["hydraulic"] * 1e3:.2f} ms (this machine, now)')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

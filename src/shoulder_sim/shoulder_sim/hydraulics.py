@@ -204,6 +204,10 @@ def crossover_for_lag(time_constant: float) -> float:
 class ForceLoop:
     """The drive's force loop, per actuator, on the measured rod force (PI or P + flow ff).
 
+    crossover: omega_c [rad/s]; integral_ratio: the PI's zero omega_z / omega_c (0: P);
+    feedforward: the rod's flow, the leakage and (acceleration_feedforward) the flow lag's and
+    the friction's rate terms.
+
     update() is called once per drive period (1 / rate_hz) and returns the valve commands held
     until the next call. A real driver whose valves take spool commands calls it at its drive
     rate with its Hall-effect forces, LVDT lengths and their rate.

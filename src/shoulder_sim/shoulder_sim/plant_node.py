@@ -58,7 +58,8 @@ class PlantNode(HardwareInterface):
                               '0: derived so that its lag equals the description force_bandwidth',
                               float_range_=(0.0, 2000.0))
         self.fl_ratio = d(self, 'force_loop_integral_ratio', -1.0,
-                          'hydraulic: omega_i / omega_c of the drive PI; -1: the description',
+                          'hydraulic: omega_z / omega_c, the zero of the drive PI relative to its '
+                          'crossover (0: P with feed-forward); -1: the description',
                           float_range_=(-1.0, 10.0))
         self.fl_rate = d(self, 'force_loop_rate_hz', 0.0,
                          'hydraulic: rate of the drive force loop [Hz]; 0: the description',
@@ -139,7 +140,7 @@ class PlantNode(HardwareInterface):
             lp = self.sim.loop
             self.get_logger().info(
                 f'hydraulic actuators: drive force loop at {1.0 / lp.dt:g} Hz, crossover '
-                f'{lp.omega_c / (2 * np.pi):.1f} Hz, integral ratio {lp.omega_i / lp.omega_c:g}, '
+                f'{lp.omega_c / (2 * np.pi):.1f} Hz, PI zero ratio {lp.omega_i / lp.omega_c ** 2:g}, '
                 f'equivalent lag {lp.equivalent_lag * 1e3:.3f} ms, -3 dB bandwidth '
                 f'{lp.bandwidth():.1f} Hz (blocked rod, linear)')
         self.k = 0

@@ -252,10 +252,6 @@ class ForceLoop:
         drop = np.maximum(drop, a.transition_pressure)
         return a.valve_flow_gain * signed_root(drop, a.transition_pressure)
 
-    def feedforward_opening(self, f_meas, length, l_dot):
-        """x_ff = A l' / K_q (symmetric cylinder): the opening whose flow follows the rod."""
-        return self.command(f_meas, f_meas, length, l_dot, integrate=False)
-
     def command(self, f_ref, f_meas, length, l_dot, integrate=True):
         a = self.act
         e = np.asarray(f_ref, dtype=float) - np.asarray(f_meas, dtype=float)
@@ -291,8 +287,10 @@ class ForceLoop:
 
     @property
     def equivalent_lag(self) -> float:
-        """Low-frequency lag (group delay at 0) of the closed loop without leakage [s]: 1/omega_c
-        (type-1 loop; see crossover_for_lag). With leakage lambda_l: 1/(omega_c + lambda_l)."""
+        """Low-frequency lag of the closed loop [s]: 1/omega_c (type-1 loop; see
+        crossover_for_lag), between the PI's zero omega_z and omega_c; below omega_z the PI
+        makes the loop of type 2 and the lag vanishes. (P loop without the leakage
+        feed-forward: 1/(omega_c + lambda_l).)"""
         return 1.0 / self.omega_c
 
     def leakage_rate(self, length=None) -> float:

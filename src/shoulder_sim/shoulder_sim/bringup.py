@@ -226,6 +226,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'torque_pulse_end': [p.end for p in pulses] or [0.0],
         'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
+        'actuator_model': scenario.actuator_model,
     }
     plant.update(scenario.plant_fault_parameters())      # sensor_faults (LVDT)
     controller = {

@@ -26,6 +26,12 @@ control timing (WARN). The workspace edge: WARN within workspace_margin of it, t
 limited to the workspace minus the margin, the compliance ramped to 0 at the edge, ERROR
 beyond it. Saturation: WARN with the count and the actuators, ERROR when more than
 saturation_error_fraction of the last second's samples saturated.
+
+The source of tau_e (`external_torque_source`, read-only): `measured` (the external_torque
+topic, a torque sensor or the simulator's), `estimated` (external_torque_estimate, the
+estimator's momentum observer on the Hall-effect forces: a machine without a torque sensor),
+or `none` (tau_e = 0 in the law; no torque input). The chosen topic is the matched input
+"torque" of every sample (same stamp, same checks and fallback); the other is not subscribed.
 """
 from __future__ import annotations
 
@@ -54,6 +60,9 @@ from shoulder_kinematics import ros_interface as ri
 
 # torque and forces may run ahead of the state (they skip the estimator): a few samples deep
 SYNC_INPUT_QOS = ri.qos_profile(contract.SYNC_INPUT_QOS)
+# external_torque_source: the topic each source takes tau_e from (None: tau_e = 0)
+TORQUE_SOURCES = {'measured': contract.EXTERNAL_TORQUE,
+                  'estimated': contract.EXTERNAL_TORQUE_ESTIMATE, 'none': None}
 
 
 class ImpedanceControllerNode(Node):
@@ -134,6 +143,17 @@ class ImpedanceControllerNode(Node):
         self.sat_fraction = d(self, 'saturation_error_fraction', 0.1,
                               'ERROR when more than this fraction of the samples of the last '
                               'second saturated at the force limits', float_range_=(0.001, 1.0))
+        self.torque_source = d(
+            self, 'external_torque_source', 'measured',
+            'where tau_e comes from: measured (the external_torque topic: a torque sensor or '
+            'the simulator), estimated (external_torque_estimate: the estimator\'s momentum '
+            'observer on the Hall-effect forces, for a machine without a torque sensor), none '
+            '(tau_e = 0 in the law); read-only',
+            additional='one of: ' + ', '.join(TORQUE_SOURCES))
+        if self.torque_source not in TORQUE_SOURCES:
+            raise ri.fatal(self, f'external_torque_source must be one of '
+                                 f'{", ".join(TORQUE_SOURCES)}, got {self.torque_source!r}')
+        self.torque_topic = TORQUE_SOURCES[self.torque_source]
         self.params = ri.load_description(params_file)
         probe = ctl.ImpedanceController(self.params, ctl.target_from_parameters(4.0, 0.5, 0.5))
         try:
@@ -166,7 +186,8 @@ class ImpedanceControllerNode(Node):
         self.run_error = ''
         self.edge_error = ''
         self.edge_zone = 'inside'
-        self.required = ctl.required_inputs(torque=True, forces=lag_on)
+        self.required = ctl.required_inputs(torque=self.torque_topic is not None,
+                                            forces=lag_on)
         self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
         self.gains = ctl.gains_json(target)
         self._proposal = None
@@ -181,8 +202,9 @@ class ImpedanceControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, ri.DIAGNOSTICS_QOS)
         # the matching does not depend on the order of the subscriptions or of their callbacks
         self.create_subscription(JointState, contract.PLATFORM_STATE, self.on_state, ri.LOOP_QOS)
-        self.create_subscription(WrenchStamped, contract.EXTERNAL_TORQUE, self.on_torque,
-                                 SYNC_INPUT_QOS)
+        if self.torque_topic is not None:       # external_torque_source
+            self.create_subscription(WrenchStamped, self.torque_topic, self.on_torque,
+                                     SYNC_INPUT_QOS)
         self.create_subscription(JointState, contract.ACTUATOR_STATES, self.on_actuators,
                                  SYNC_INPUT_QOS)
         self.create_subscription(JointTrajectory, contract.REFERENCE, self.on_reference, ri.REFERENCE_QOS)
@@ -195,6 +217,10 @@ class ImpedanceControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self.poll_timer = self.create_timer(self._poll_period(), self.on_poll, clock=steady)
+        self.get_logger().info(
+            f'impedance_controller: tau_e source {self.torque_source}: ' + (
+                f'{self.resolve_topic_name(self.torque_topic)} (matched by stamp)'
+                if self.torque_topic else 'none, tau_e = 0 in the law (no torque input)'))
         self.get_logger().info(
             f'impedance_controller: {self._gains_text(target)}, force-lag compensation '
             f'{"on" if lag_on else "off"}; inputs matched by stamp: {sorted(self.required)}, '
@@ -268,14 +294,14 @@ class ImpedanceControllerNode(Node):
         t = msg.wrench.torque
         v = [t.x, t.y, t.z]
         if not all(map(math.isfinite, v)):
-            self._reject('rejected_torques', f'external_torque rejected: non-finite {v}')
+            self._reject('rejected_torques', f'{self.torque_topic} rejected: non-finite {v}')
             return
-        ok = self._checked('rejected_torques', 'external_torque', self.checks.check_torque,
+        ok = self._checked('rejected_torques', self.torque_topic, self.checks.check_torque,
                            contract.stamp_to_ns(msg.header.stamp), v)
         if ok is None:
             return
         if isinstance(ok, str) and ok == 'jump':
-            self._jump('external_torque', msg.header.stamp)
+            self._jump(self.torque_topic, msg.header.stamp)
         self._feed(ctl.TORQUE, msg.header.stamp, ok if isinstance(ok, Implausible) else v)
 
     def on_actuators(self, msg: JointState):
@@ -336,7 +362,7 @@ class ImpedanceControllerNode(Node):
         for r in results:
             stamp = contract.ns_to_stamp(r.stamp_ns, Time)
             if r.torque_missing or r.forces_missing:
-                what = [n for n, f in (('external_torque', r.torque_missing),
+                what = [n for n, f in ((self.torque_topic, r.torque_missing),
                                        ('actuator_states', r.forces_missing)) if f]
                 self.last_error = (f'sample {r.stamp_ns * 1e-9:.6f} s computed without its '
                                    f'{" and ".join(what)} ({r.inputs}): fallback used')
@@ -435,6 +461,7 @@ class ImpedanceControllerNode(Node):
                        'last_stamp': ctl.stamp_seconds(last) if last is not None else None,
                        'required_inputs': ','.join(sorted(self.required)),
                        'input_timeout': self.input_timeout,
+                       'external_torque_source': self.torque_source,
                        'force_lag_compensation': self.controller.lag_compensation,
                        'last_error': self.last_error})
         values.update(self.gains)

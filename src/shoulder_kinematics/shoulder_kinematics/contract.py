@@ -76,6 +76,7 @@ PLATFORM_POSE = 'platform_pose'
 REFERENCE = 'reference'
 REFERENCE_STATUS = 'reference_status'
 EXTERNAL_TORQUE = 'external_torque'
+EXTERNAL_TORQUE_ESTIMATE = 'external_torque_estimate'
 IMPEDANCE_ERROR = 'impedance_error'
 IMPEDANCE_RESIDUAL = 'impedance_residual'
 TRUE_STATE = 'sim/true_state'
@@ -101,6 +102,10 @@ TOPICS: tuple[Topic, ...] = (
           'REFERENCE_STATUS_FORMAT)'),
     Topic(EXTERNAL_TORQUE, 'geometry_msgs/msg/WrenchStamped', PUBLISH_QOS,
           'plant/driver -> controller: torque about C in the base frame [N m]'),
+    Topic(EXTERNAL_TORQUE_ESTIMATE, 'geometry_msgs/msg/WrenchStamped', PUBLISH_QOS,
+          'estimator -> controller (external_torque_source estimated), tools: tau_e estimated '
+          'from the Hall-effect forces (momentum observer), about C in the base frame [N m], '
+          'stamp = source sample'),
     Topic(IMPEDANCE_ERROR, 'geometry_msgs/msg/Vector3Stamped', PUBLISH_QOS,
           'controller -> tools: e = theta_d - theta [rad]'),
     Topic(IMPEDANCE_RESIDUAL, 'geometry_msgs/msg/Vector3Stamped', PUBLISH_QOS,

@@ -10,19 +10,28 @@ A rejected sample (malformed, implausible, bad stamp) is not published, counted 
 goes to its safe state on its command timeout. A detected clock jump re-initialises the
 velocity filter (WARN). Orientations beyond the workspace angle_limits (up to the
 description's estimation_limits) are still published and flagged (`outside_workspace`).
+
+External torque estimate (`torque_observer`, on by default): for every published sample the
+external torque tau_e is estimated from the sample's Hall-effect forces (actuator_states
+effort) and the estimated motion by the momentum observer of
+shoulder_kinematics.external_torque, and published on external_torque_estimate (base frame,
+the sample's stamp), after platform_state. The observer restarts (INFO log, counted
+`torque_observer_resets`) whenever the estimator restarts or a sample is refused.
 """
 from __future__ import annotations
 
 import sys
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.estimator import EstimatorError, PlausibleEstimator
+from shoulder_kinematics.external_torque import ExternalTorqueEstimator
 from shoulder_kinematics.kinematics import KinematicsError
 from shoulder_kinematics.plausibility import ImplausibleError, RunMonitor, StampError
 from shoulder_kinematics.rotation import quaternion_from_angles
@@ -48,6 +57,7 @@ class FkEstimatorNode(Node):
                          int_range_=(1, 1000000))
         self.publish_pose = ri.declare(self, 'publish_pose', True, 'publish platform_pose')
         self.params = ri.load_description(params_file)
+        self._declare_torque_observer()
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
                                             jump_samples=jump)
         self.run = RunMonitor(run)
@@ -67,6 +77,7 @@ class FkEstimatorNode(Node):
         self.last_stamp = None
         self.outside = False
         ri.heartbeat_timer(self, self.publish_diagnostics)
+        self._log_torque_observer()
         self.get_logger().info(
             f'fk_estimator: {self.resolve_topic_name(contract.ACTUATOR_STATES)} -> '
             f'{self.resolve_topic_name(contract.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '
@@ -76,7 +87,90 @@ class FkEstimatorNode(Node):
             f'rad/s, angles within [{b.estimation_limits[0]:.4g}, '
             f'{b.estimation_limits[1]:.4g}] rad')
 
+    # ------------------------------------------------------------------ external torque
+    def _declare_torque_observer(self):
+        self.torque_on = ri.declare(
+            self, 'torque_observer', True,
+            'estimate the external torque from the Hall-effect forces (momentum observer) and '
+            'publish it on external_torque_estimate; read-only')
+        gain = ri.declare(
+            self, 'torque_observer_gain', 800.0,
+            'bandwidth K_O of the momentum observer [1/s]: the estimate follows tau_e as a '
+            'first-order low-pass 1 / (1 + s / K_O); its noise grows as K_O (velocity noise '
+            'times K_O M); read-only', float_range_=(0.1, 5000.0))
+        cutoff = ri.declare(
+            self, 'torque_observer_input_cutoff_hz', 86.0,
+            'first-order low-pass applied alike to theta_dot and to the actuator torque before '
+            'the observer (keeps them time-aligned, cuts the velocity noise of the estimate); '
+            '0: off; read-only', float_range_=(0.0, 5000.0))
+        self.torque = None
+        self.torque_resets = 0
+        self.torque_published = 0
+        if self.torque_on:
+            from shoulder_kinematics.dynamics import ShoulderDynamics
+            self.torque = ExternalTorqueEstimator(ShoulderDynamics(self.params), gain, cutoff)
+            self.pub_torque = self.create_publisher(
+                WrenchStamped, contract.EXTERNAL_TORQUE_ESTIMATE, ri.PUBLISH_QOS)
+
+    def _log_torque_observer(self):
+        if self.torque is None:
+            self.get_logger().info('external torque observer off (torque_observer false): '
+                                   'no external_torque_estimate')
+            return
+        self.get_logger().info(
+            f'external torque observer: momentum observer, gain '
+            f'{float(self.torque.gain[0]):g} 1/s (time constant '
+            f'{1e3 / float(self.torque.gain[0]):.3g} ms), input low-pass '
+            f'{self.torque.input_cutoff_hz:g} Hz, from the actuator_states forces -> '
+            f'{self.resolve_topic_name(contract.EXTERNAL_TORQUE_ESTIMATE)} (base frame)')
+
+    def _torque_reset(self, why: str):
+        """Restart the observer (its history no longer describes the motion)."""
+        if self.torque is None or not self.torque.observer.started:
+            return
+        self.torque.reset()
+        self.torque_resets += 1
+        self.get_logger().info(f'external torque observer restarted: {why}',
+                               throttle_duration_sec=1.0)
+
+    def _torque_update(self, msg, est):
+        """tau_e of one published sample -> external_torque_estimate (same stamp)."""
+        if self.torque is None:
+            return
+        try:
+            forces = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                             'actuator_states.effort')
+        except contract.MessageError as exc:
+            self.last_error = f'no external torque estimate for this sample: {exc}'
+            self.get_logger().warn(self.last_error, throttle_duration_sec=1.0)
+            self.counts['torque_unusable'] = self.counts.get('torque_unusable', 0) + 1
+            self._torque_reset('the sample\'s forces are unusable')
+            return
+        try:
+            t = self.torque.update(est.stamp, est.theta, est.theta_dot, forces)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self._torque_reset(f'observer update failed: {exc}')
+            return
+        out = WrenchStamped()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = contract.BASE_FRAME
+        q = out.wrench.torque
+        q.x, q.y, q.z = (float(v) for v in t.base)
+        self.pub_torque.publish(out)
+        self.torque_published += 1
+
+    def _torque_diag_values(self) -> dict:
+        if self.torque is None:
+            return {'torque_observer': False}
+        return {'torque_observer': True,
+                'torque_observer_gain': float(self.torque.gain[0]),
+                'torque_observer_input_cutoff_hz': self.torque.input_cutoff_hz,
+                'torque_estimates': self.torque_published,
+                'torque_observer_resets': self.torque_resets}
+
+    # ------------------------------------------------------------------ samples
     def reject(self, why: str, kind: str):
+        self._torque_reset(f'sample refused ({kind})')
         self.rejected += 1
         self.counts[kind] += 1
         self.last_error = why
@@ -105,6 +199,7 @@ class FkEstimatorNode(Node):
         t = contract.stamp_to_sec(msg.header.stamp)
         self.run.good()
         if est.jump:
+            self._torque_reset('clock jump: the estimator restarted')
             self.counts['clock_jumps'] += 1
             self.get_logger().warn(
                 f'clock jump: stamps moved from {self.estimator.guard.jump_from * 1e-9:.6f} s '
@@ -133,6 +228,7 @@ class FkEstimatorNode(Node):
             o = pose.pose.orientation
             o.x, o.y, o.z, o.w = (float(v) for v in q)
             self.pub_pose.publish(pose)
+        self._torque_update(msg, est)
 
     def publish_diagnostics(self):
         """ERROR while a run of rejections lasts, and once for a run that ended since the last
@@ -157,7 +253,7 @@ class FkEstimatorNode(Node):
              'rejected_run': self.run.run, 'outside_workspace_now': self.outside,
              'last_residual_m': f'{self.last_residual:.3e}',
              'max_residual_m': f'{self.max_residual_seen:.3e}',
-             'last_stamp': self.last_stamp})]
+             'last_stamp': self.last_stamp, **self._torque_diag_values()})]
         self.pub_diag.publish(arr)
 
 

@@ -76,3 +76,12 @@ def test_no_other_module_defines_the_names():
         if "'actuator_1', 'actuator_2'" in text or "= 'actuator_states'" in text:
             offenders.append(str(path))
     assert not offenders, offenders
+
+
+def test_external_torque_estimate_is_a_wrench_like_external_torque():
+    est = contract.topic(contract.EXTERNAL_TORQUE_ESTIMATE)
+    meas = contract.topic(contract.EXTERNAL_TORQUE)
+    assert est.name == 'external_torque_estimate'
+    assert est.type == meas.type == 'geometry_msgs/msg/WrenchStamped'
+    assert est.qos == meas.qos == contract.PUBLISH_QOS
+    assert 'base frame' in est.content

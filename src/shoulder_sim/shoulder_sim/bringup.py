@@ -229,6 +229,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'damping_ratio': float(scenario.damping_ratio),
         'desired_inertia': [float(x) for x in scenario.desired_inertia],
     }
+    controller['external_torque_source'] = scenario.external_torque_source   # tau_e source
     common = {'use_sim_time': use_sim_time}
     params = {
         node_name('plant', args.namespace): {'ros__parameters': plant},
@@ -240,6 +241,14 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
                 os.path.join(args.output_dir, 'recording.mcap'))}},
     }
     return params
+
+
+def torque_connections(source: str, rec: int) -> dict:
+    """(publishers, subscribers) expected on external_torque and external_torque_estimate
+    when the controller takes tau_e from `source` (measured | estimated | none) and rec
+    recorders listen."""
+    return {contract.EXTERNAL_TORQUE: (1, rec + (source == 'measured')),
+            contract.EXTERNAL_TORQUE_ESTIMATE: (1, rec + (source == 'estimated'))}
 
 
 def scenario_descriptions() -> list[tuple[str, str]]:
@@ -570,6 +579,7 @@ def run(argv=None) -> int:
                   contract.ACTUATOR_COMMANDS: (1, 1 + rec), contract.EXTERNAL_TORQUE: (1, 1 + rec),
                   contract.REFERENCE: (1, 1 + rec), contract.PLATFORM_POSE: (1, rec),
                   contract.IMPEDANCE_ERROR: (1, rec), contract.IMPEDANCE_RESIDUAL: (1, rec)}
+        expect.update(torque_connections(scenario.external_torque_source, rec))
         if not args.no_plant:
             expect[contract.TRUE_STATE] = (1, rec)
             expect[contract.CLOCK] = (1, 2 + rec)    # estimator, controller (sim time), recorder

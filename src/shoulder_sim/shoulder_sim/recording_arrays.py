@@ -93,6 +93,7 @@ def topic_arrays(recording: Mapping[str, list], namespace: str | None = None) ->
       impedance_error: t, stamp_ns, log_time_ns, vector (N,3) [rad]
       impedance_residual: t, stamp_ns, log_time_ns, vector (N,3) [N m]
       external_torque: t, stamp_ns, log_time_ns, torque_base (N,3) [N m], force (N,3) [N]
+      external_torque_estimate: the same layout (the estimator's momentum observer)
       platform_pose: t, stamp_ns, log_time_ns, quaternion (N,4) (x,y,z,w), position (N,3)
       clock: t (sim time carried), log_time_ns
     namespace: e.g. '/shoulder'; None finds the topics by their relative names.
@@ -117,12 +118,13 @@ def topic_arrays(recording: Mapping[str, list], namespace: str | None = None) ->
         msgs = msgs_of(rel)
         if msgs is not None:
             out[key] = _sorted(_vector_arrays(msgs, lambda m: m.vector, 'vector'))
-    msgs = msgs_of(contract.EXTERNAL_TORQUE)
-    if msgs is not None:
-        d = _vector_arrays(msgs, lambda m: m.wrench.torque, 'torque_base')
-        d['force'] = np.array([(m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)
-                               for _, m in msgs], dtype=float).reshape(-1, 3)
-        out['external_torque'] = _sorted(d)
+    for key in (contract.EXTERNAL_TORQUE, contract.EXTERNAL_TORQUE_ESTIMATE):
+        msgs = msgs_of(key)
+        if msgs is not None:
+            d = _vector_arrays(msgs, lambda m: m.wrench.torque, 'torque_base')
+            d['force'] = np.array([(m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)
+                                   for _, m in msgs], dtype=float).reshape(-1, 3)
+            out[key] = _sorted(d)
     msgs = msgs_of(contract.PLATFORM_POSE)
     if msgs is not None:
         n = len(msgs)

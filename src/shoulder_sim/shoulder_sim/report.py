@@ -14,6 +14,8 @@ This module is the command line; the work is done in
                                  target impedance in force (see there for the definitions)
   `shoulder_sim.report_fit`      the second-order model and its fit (omega_n, zeta)
   `shoulder_sim.report_figures`  the PNG figures
+  `shoulder_sim.report_torque_estimate`  with external_torque_estimate recorded: its steady
+                                 value against the applied torque, torque_estimate.png
 all pure numpy/scipy/matplotlib; no rclpy is imported.
 """
 from __future__ import annotations
@@ -34,6 +36,7 @@ from shoulder_sim.report_merit import (AXES, CONTROLLER_STATUS_SUFFIX, REQUIRED_
 # The topics the report decodes (relative names match under any namespace).
 TOPICS_READ = (contract.PLATFORM_STATE, contract.TRUE_STATE, contract.IMPEDANCE_ERROR,
                contract.IMPEDANCE_RESIDUAL, contract.EXTERNAL_TORQUE, contract.DIAGNOSTICS)
+TOPICS_READ += (contract.EXTERNAL_TORQUE_ESTIMATE,)
 
 
 def load_inputs(directory: str, scenario_path: str | None = None):
@@ -145,6 +148,12 @@ def run_report(directory: str, scenario_path: str | None = None) -> dict:
     analysis = analyse(arrays, scenario, target)
     fig_dir = os.path.join(directory, 'figures')
     paths = make_figures(arrays, scenario, analysis, fig_dir)
+    # the external torque estimate (if recorded): a check and a figure
+    from shoulder_sim.report_torque_estimate import analyse_estimate, make_estimate_figure
+    analysis['torque_estimate'] = analyse_estimate(arrays, scenario, analysis['checks'])
+    analysis['all_passed'] = bool(analysis['checks']) and all(
+        c['passed'] for c in analysis['checks'])
+    paths += make_estimate_figure(arrays, scenario, analysis['torque_estimate'], fig_dir)
     analysis.pop('_fits', None)
     summary = {'report_version': 2,
                'directory': os.path.abspath(directory),

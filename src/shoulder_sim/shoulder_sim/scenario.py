@@ -5,6 +5,10 @@ sensor-noise switch and seed, the control rate and the duration. Files are YAML;
 installed ones live in share/shoulder_sim/config/scenarios/ and are found by name. Unknown keys
 and bad values are refused with a ScenarioError that names the key.
 
+The optional `controller` section sets controller parameters of the run:
+`external_torque_source` (measured | estimated | none; default measured), passed to the
+impedance controller by bringup.
+
 External torques are generalized torques (conjugate to theta_dot, seed eq. 14 sign), as the
 paper's experiments state them per axis theta_x, theta_y, theta_z.
 """
@@ -64,6 +68,8 @@ class Scenario:
     noise_seed: int
     source_file: str = ''
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    # the optional `controller` section: the controller's tau_e source
+    external_torque_source: str = 'measured'
 
     def external_torque(self, t: float) -> tuple[float, float, float]:
         """Generalized external torque at time t (sum of the active pulses) [N m]."""
@@ -84,6 +90,19 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
         'impedance', 'sensor_noise'}
+_TOP |= {'controller'}
+# controller.external_torque_source: the values the impedance controller accepts
+EXTERNAL_TORQUE_SOURCES = ('measured', 'estimated', 'none')
+
+
+def _controller_section(v: Any) -> dict:
+    """The validated `controller` section: {'external_torque_source': ...}."""
+    c = _mapping('controller', v, {'external_torque_source'}, set())
+    source = c.get('external_torque_source', 'measured')
+    if source not in EXTERNAL_TORQUE_SOURCES:
+        raise ScenarioError(f'controller.external_torque_source: expected one of '
+                            f'{", ".join(EXTERNAL_TORQUE_SOURCES)}, got {source!r}')
+    return {'external_torque_source': source}
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -189,10 +208,12 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     desc = top.get('description', '')
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
+    controller = _controller_section(top.get('controller', {}))
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
-                    noise_seed=seed, source_file=source_file, raw=dict(top))
+                    noise_seed=seed, source_file=source_file, raw=dict(top),
+                    external_torque_source=controller['external_torque_source'])
 
 
 def scenario_directory() -> str:

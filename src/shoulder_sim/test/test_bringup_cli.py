@@ -50,6 +50,30 @@ def test_node_parameters_use_the_namespace(tmp_path):
     assert '/plant' in bringup.node_parameters(scenario, args, True)
 
 
+@pytest.mark.parametrize('name, source', [('contact_release', 'measured'),
+                                          ('contact_release_estimated', 'estimated')])
+def test_the_scenarios_torque_source_reaches_the_controller(tmp_path, name, source):
+    from shoulder_sim.scenario import load_scenario
+    scenario = load_scenario(name)
+    args = bringup.parse_args(['--output-dir', str(tmp_path)])
+    args.duration, args.rate = scenario.duration, scenario.control_rate_hz
+    params = bringup.node_parameters(scenario, args, True)
+    ctl = params[f'{contract.DEFAULT_NAMESPACE}/impedance_controller']['ros__parameters']
+    assert ctl['external_torque_source'] == source
+
+
+@pytest.mark.parametrize('source, torque_subs, estimate_subs', [
+    ('measured', 2, 1), ('estimated', 1, 2), ('none', 1, 1)])
+def test_torque_connections_follow_the_source(source, torque_subs, estimate_subs):
+    """The plant publishes external_torque, the estimator external_torque_estimate; the
+    controller subscribes to the one its source names; the recorder to both."""
+    expect = bringup.torque_connections(source, 1)
+    assert expect == {contract.EXTERNAL_TORQUE: (1, torque_subs),
+                      contract.EXTERNAL_TORQUE_ESTIMATE: (1, estimate_subs)}
+    assert bringup.torque_connections(source, 0)[contract.EXTERNAL_TORQUE][1] == \
+        torque_subs - 1
+
+
 def test_list_scenarios_prints_each_installed_scenario_with_its_description():
     from shoulder_sim.scenario import list_scenarios, load_scenario
     p = subprocess.run([sys.executable, '-m', 'shoulder_sim.bringup', '--list-scenarios'],

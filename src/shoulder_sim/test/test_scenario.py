@@ -20,7 +20,7 @@ from shoulder_sim.scenario import (Scenario, ScenarioError, TorquePulse, load_sc
 SCENARIOS = Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
 YAML = Path(__file__).resolve().parents[2] / 'shoulder_description' / 'config' / \
     'hydraulic_shoulder.yaml'
-NAMES = ('contact_release', 'contact_release_ideal', 'free_motion')
+NAMES = ('contact_release', 'contact_release_ideal', 'free_motion', 'contact_release_estimated')
 
 
 @pytest.fixture(scope='module')
@@ -433,3 +433,39 @@ def test_file_with_a_bad_value_names_the_key(tmp_path):
     empty.write_text('', encoding='utf-8')
     with pytest.raises(ScenarioError, match='expected a mapping'):
         load_scenario(str(empty))
+
+
+# ---------------------------------------------------------------------------- controller section
+def test_contact_release_estimated_is_contact_release_with_the_estimated_torque(angle_limits):
+    base = load_scenario(_path('contact_release'), angle_limits=angle_limits)
+    est = load_scenario(_path('contact_release_estimated'), angle_limits=angle_limits)
+    assert est.external_torque_source == 'estimated'
+    assert base.external_torque_source == 'measured'          # the default
+    same = ('duration', 'control_rate_hz', 'waypoints', 'pulses', 'natural_frequency_hz',
+            'damping_ratio', 'desired_inertia', 'noise_enabled', 'noise_seed')
+    assert {k: getattr(est, k) for k in same} == {k: getattr(base, k) for k in same}
+
+
+@pytest.mark.parametrize('source', ['measured', 'estimated', 'none'])
+def test_controller_external_torque_source_values(source):
+    tree = _tree()
+    tree['controller'] = {'external_torque_source': source}
+    assert scenario_from_dict(tree).external_torque_source == source
+    tree['controller'] = {}
+    assert scenario_from_dict(tree).external_torque_source == 'measured'
+
+
+@pytest.mark.parametrize('section, message', [
+    ({'external_torque_source': 'sensor'},
+     r"^controller.external_torque_source: expected one of measured, estimated, none, got "
+     r"'sensor'"),
+    ({'external_torque_source': True}, r'^controller.external_torque_source: expected one of'),
+    ({'torque_source': 'estimated'},
+     r'^controller.torque_source: unknown key \(allowed: external_torque_source\)'),
+    ('estimated', r"^controller: expected a mapping, got 'estimated'"),
+])
+def test_controller_section_errors_name_the_key(section, message):
+    tree = _tree()
+    tree['controller'] = section
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_dict(tree)

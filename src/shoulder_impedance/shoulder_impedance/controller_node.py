@@ -223,9 +223,13 @@ class ImpedanceControllerNode(Node):
                 if self.torque_topic else 'none, tau_e = 0 in the law (no torque input)'))
         self.get_logger().info(
             f'impedance_controller: {self._gains_text(target)}, force-lag compensation '
-            f'{"on" if lag_on else "off"}; inputs matched by stamp: {sorted(self.required)}, '
+            f'{"on" if lag_on else "off"}; inputs matched by stamp: {self._required_topics()}, '
             f'input_timeout {self.input_timeout:g} s; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
+
+    def _required_topics(self) -> list[str]:
+        """The topics of the required inputs (the torque stream is the source's topic)."""
+        return sorted(self.torque_topic if r == ctl.TORQUE else r for r in self.required)
 
     # ------------------------------------------------------------------ inputs
     def _reject(self, key: str, why: str, kind: str = ''):
@@ -459,7 +463,7 @@ class ImpedanceControllerNode(Node):
         last = self.controller.last_stamp_ns
         values.update({'reference_active': self.controller.reference_active,
                        'last_stamp': ctl.stamp_seconds(last) if last is not None else None,
-                       'required_inputs': ','.join(sorted(self.required)),
+                       'required_inputs': ','.join(self._required_topics()),
                        'input_timeout': self.input_timeout,
                        'external_torque_source': self.torque_source,
                        'force_lag_compensation': self.controller.lag_compensation,

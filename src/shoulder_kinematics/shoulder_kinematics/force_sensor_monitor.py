@@ -1,0 +1,122 @@
+"""Hall-effect force sensor monitor: a reading far from what the force loop should deliver.
+
+Each actuator has its own analytical redundancy: its force follows the commanded force through
+the force loop, modelled (as the plant does) as a first-order lag of time constant
+T_f = 1 / (2 pi force_bandwidth) behind the command, clipped at the force limits and held over
+the sample period (zero-order hold). The monitor runs that model on the commands alone,
+
+    F_pred_k = a F_pred_k-1 + (1 - a) U_k-1,   a = exp(-dt / T_f)       (exact for the ZOH)
+
+(started from the first measurement; its error decays as a^k whatever the start, so the model
+does not follow the sensor it checks) and compares each measured force with it:
+r_k = F_meas_k - F_pred_k. Unlike the LVDTs (one redundant length, shared by all four: a fault
+is detected but not isolated by the kinematics), each residual involves one sensor only, so a
+detected fault is also isolated: it names its actuator.
+
+Threshold, per actuator and sample (derived, not tuned):
+* sensor noise: the description's force_noise_rms sigma_F, times its plausibility noise_sigmas
+  n (5: a Gaussian sample beyond it has probability 5.7e-7);
+* lag model error: with a true bandwidth f (1 + d), |d| <= eps, the true time constant is
+  T = T_f / (1 + d) and the prediction error e = F - F_pred obeys exactly
+  e' = -e / T + (d / T_f) (U - F_pred). |e| is therefore bounded by b, the response of the
+  slowest such loop, T_s = T_f / (1 - eps), to (eps / T_f) |U - F_pred|:
+  b_k = a_s b_k-1 + (1 - a_s) (eps T_s / T_f) |U_k-1 - F_pred_k-1|, a_s = exp(-dt / T_s)
+  (within a ZOH period |U - F_pred| only decreases, so its value at the period's start bounds
+  it); eps = `bandwidth_rel_error` (the description's force_bandwidth is an assumption;
+  default 0.2, i.e. 20 %);
+* threshold_k = n sigma_F + b_k.
+A sensor is declared faulty after `persistence` consecutive samples beyond its threshold (3:
+a false alarm of a healthy sensor then needs three 5-sigma samples in a row, probability
+(5.7e-7)^3 per sample), and stays faulty (latched: a sensor fault needs maintenance) until
+reset(). An offset b is detected once |b| exceeds the threshold; a stuck sensor once the true
+force has moved away from the frozen value by more than the threshold.
+
+What is not modelled, and so must be excluded by the caller: the hardware's safe state (valves
+centred: the force no longer follows the commands) and the release ramp out of it (the applied
+command is not the controller's); reset() the monitor on leaving them. The faulty actuator's
+force for the torque estimate: `predicted` (shoulder_kinematics.external_torque, replaced=).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ForceCheck:
+    residual: np.ndarray        # F_meas - F_pred [N]
+    threshold: np.ndarray       # [N]
+    predicted: np.ndarray       # F_pred [N]
+    over: tuple                 # actuator indices beyond the threshold this sample
+    faulty: tuple               # indices declared faulty (latched)
+    new: tuple                  # indices declared faulty at this sample
+
+
+class ForceSensorMonitor:
+    def __init__(self, params, *, bandwidth_rel_error: float = 0.2, persistence: int = 3,
+                 noise_sigmas: float | None = None):
+        if not (0.0 <= bandwidth_rel_error < 1.0):
+            raise ValueError(f'bandwidth_rel_error must be within [0, 1), got '
+                             f'{bandwidth_rel_error!r}')
+        if int(persistence) < 1:
+            raise ValueError(f'persistence must be >= 1, got {persistence!r}')
+        self.tau_f = float(params.force_time_constant)
+        self.f_min, self.f_max = (float(x) for x in params.force_limits)
+        self.sigma = float(params.force_noise_rms)
+        self.n_sigma = float(params.noise_sigmas if noise_sigmas is None else noise_sigmas)
+        self.eps = float(bandwidth_rel_error)
+        self.persistence = int(persistence)
+        self.reset()
+
+    @property
+    def noise_threshold(self) -> float:
+        """n sigma_F [N], the part of the threshold from the sensor noise."""
+        return self.n_sigma * self.sigma
+
+    def reset(self) -> None:
+        """Start again (after the safe state, a restart): the next sample starts the model."""
+        self.predicted = None
+        self._bound = np.zeros(4)
+        self._run = np.zeros(4, dtype=int)
+        self.faulty: set[int] = set()
+
+    def update(self, dt: float, measured, command) -> ForceCheck:
+        """measured: the four forces of this sample [N]; command: the force command held
+        over the period that ends at this sample [N] (None on the first sample: the model
+        starts at the measurement); dt [s] that period."""
+        f = np.asarray(measured, dtype=float)
+        if f.shape != (4,) or not np.all(np.isfinite(f)):
+            raise ValueError(f'expected four finite forces, got {measured!r}')
+        if self.predicted is None or command is None:
+            if self.predicted is None:
+                self.predicted = f.copy()
+            return ForceCheck(np.zeros(4), np.full(4, self.noise_threshold),
+                              self.predicted.copy(), (), tuple(sorted(self.faulty)), ())
+        if not dt > 0.0:
+            raise ValueError(f'dt must be positive, got {dt!r}')
+        u = np.clip(np.asarray(command, dtype=float), self.f_min, self.f_max)
+        a = math.exp(-dt / self.tau_f) if self.tau_f > 0.0 else 0.0
+        prev = self.predicted
+        if self.tau_f > 0.0:
+            t_s = self.tau_f / (1.0 - self.eps)          # the slowest loop within eps
+            a_s = math.exp(-dt / t_s)
+            self._bound = a_s * self._bound + (1.0 - a_s) * (self.eps * t_s / self.tau_f) \
+                * np.abs(u - prev)
+        self.predicted = a * prev + (1.0 - a) * u
+        r = f - self.predicted
+        thr = self.noise_threshold + self._bound
+        over = np.abs(r) > thr
+        self._run = np.where(over, self._run + 1, 0)
+        new = tuple(int(i) for i in np.flatnonzero(self._run >= self.persistence)
+                    if int(i) not in self.faulty)
+        self.faulty.update(new)
+        return ForceCheck(r, thr, self.predicted.copy(), tuple(int(i) for i in np.flatnonzero(over)),
+                          tuple(sorted(self.faulty)), new)
+
+    def replacements(self) -> dict:
+        """{index: predicted force} of the faulty actuators, for the torque estimate."""
+        if self.predicted is None:
+            return {}
+        return {i: float(self.predicted[i]) for i in sorted(self.faulty)}

@@ -94,12 +94,12 @@ class FkEstimatorNode(Node):
             'estimate the external torque from the Hall-effect forces (momentum observer) and '
             'publish it on external_torque_estimate; read-only')
         gain = ri.declare(
-            self, 'torque_observer_gain', 800.0,
+            self, 'torque_observer_gain', 600.0,
             'bandwidth K_O of the momentum observer [1/s]: the estimate follows tau_e as a '
             'first-order low-pass 1 / (1 + s / K_O); its noise grows as K_O (velocity noise '
             'times K_O M); read-only', float_range_=(0.1, 5000.0))
         cutoff = ri.declare(
-            self, 'torque_observer_input_cutoff_hz', 86.0,
+            self, 'torque_observer_input_cutoff_hz', 64.0,
             'first-order low-pass applied alike to theta_dot and to the actuator torque before '
             'the observer (keeps them time-aligned, cuts the velocity noise of the estimate); '
             '0: off; read-only', float_range_=(0.0, 5000.0))

@@ -63,6 +63,8 @@ class PlantNode(HardwareInterface):
         if len(self.theta0) != 3:
             raise ri.fatal(self, 'initial_theta must have 3 values')
         self.pulses = self._pulses(p_start, p_end, p_tau, p_rise)
+        from shoulder_sim.force_sensor_faults import hall_fault_from_parameters
+        self.hall_fault = hall_fault_from_parameters(self)    # simulated Hall sensor fault
         self.lockstep = self.mode == 'lockstep'
         self.defer_sampling = True      # the simulation starts on a matched publisher / sim/start
         self.sim = None
@@ -116,8 +118,9 @@ class PlantNode(HardwareInterface):
         # the scenario's torque is sampled at the control rate and held over the period
         self.tau_gen = np.array(pulses_torque(self.pulses, t))
         s = self.sim.sense()
+        forces = s.forces if self.hall_fault is None else self.hall_fault.apply(t, s.forces)
         return HardwareSample(stamp_ns=self.k * self.period_ns, lengths=s.lengths,
-                              forces=s.forces,
+                              forces=forces,
                               torque=base_from_generalized_torque(self.sim.theta, self.tau_gen))
 
     def write(self, forces):

@@ -1,0 +1,74 @@
+"""Simulated Hall-effect force sensor faults (the plant's actuator_states effort).
+
+One sensor, from time `start` on: `offset` adds a constant [N] to its reading, `stuck` freezes
+the reading at its value at `start`. The true force (what acts on the platform) is unchanged:
+only the measurement is wrong. Plant parameters (declared by `hall_fault_from_parameters`):
+hall_fault_actuator ('' = no fault, else actuator_1..4), hall_fault_kind (offset | stuck),
+hall_fault_start [s], hall_fault_offset [N]. shoulder_kinematics.force_sensor_monitor detects
+such a fault against the force-loop model.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from shoulder_kinematics import contract
+
+KINDS = ('offset', 'stuck')
+
+
+class HallSensorFault:
+    def __init__(self, actuator: str, kind: str, start: float, offset: float = 0.0):
+        if actuator not in contract.ACTUATOR_NAMES:
+            raise ValueError(f'hall fault actuator must be one of '
+                             f'{", ".join(contract.ACTUATOR_NAMES)}, got {actuator!r}')
+        if kind not in KINDS:
+            raise ValueError(f'hall fault kind must be one of {", ".join(KINDS)}, got {kind!r}')
+        if not start >= 0.0:
+            raise ValueError(f'hall fault start must be >= 0 s, got {start!r}')
+        self.actuator = actuator
+        self.index = contract.ACTUATOR_NAMES.index(actuator)
+        self.kind = kind
+        self.start = float(start)
+        self.offset = float(offset)
+        self._frozen = None
+
+    def describe(self) -> str:
+        what = f'offset {self.offset:+g} N' if self.kind == 'offset' else 'stuck'
+        return f'Hall sensor of {self.actuator} {what} from t = {self.start:g} s'
+
+    def apply(self, t: float, forces) -> np.ndarray:
+        """The sensed forces at time t [s] (a copy; the input is not changed)."""
+        f = np.array(forces, dtype=float)
+        if t < self.start:
+            return f
+        if self.kind == 'offset':
+            f[self.index] += self.offset
+        else:
+            if self._frozen is None:
+                self._frozen = float(f[self.index])
+            f[self.index] = self._frozen
+        return f
+
+
+def hall_fault_from_parameters(node):
+    """Declare the plant's Hall-fault parameters on node; the fault, or None."""
+    from shoulder_kinematics import ros_interface as ri
+    actuator = ri.declare(node, 'hall_fault_actuator', '',
+                          'simulated Hall-effect force sensor fault: the actuator whose force '
+                          'reading is wrong ("" = none)',
+                          additional='"" or one of: ' + ', '.join(contract.ACTUATOR_NAMES))
+    kind = ri.declare(node, 'hall_fault_kind', 'offset',
+                      'offset (reading + hall_fault_offset) or stuck (frozen at its value at '
+                      'hall_fault_start)', additional='one of: ' + ', '.join(KINDS))
+    start = ri.declare(node, 'hall_fault_start', 0.0, 'sim time the Hall fault starts [s]',
+                       float_range_=(0.0, 1e9))
+    offset = ri.declare(node, 'hall_fault_offset', 0.0, 'offset of an offset fault [N]',
+                        float_range_=(-1e5, 1e5))
+    if not actuator:
+        return None
+    try:
+        fault = HallSensorFault(actuator, kind, start, offset)
+    except ValueError as exc:
+        raise ri.fatal(node, str(exc))
+    node.get_logger().warn(f'simulated sensor fault: {fault.describe()}')
+    return fault

@@ -101,7 +101,7 @@ def gain_values(gains):
 
 
 def synthesise(run_dir, *, zeta=0.5, noise_std=0.0, with_true_state=True, wn=WN,
-               controller_gains=None):
+               controller_gains=None, estimate_scale=None):
     """run_dir/scenario.yaml + run_dir/recording.mcap of a synthetic contact run.
 
     The scenario always asks for 4 Hz; the response is that of omega_n = wn [rad/s].
@@ -109,6 +109,9 @@ def synthesise(run_dir, *, zeta=0.5, noise_std=0.0, with_true_state=True, wn=WN,
     much [N m] on the residual, and a scenario with sensor_noise enabled.
     controller_gains (a TargetImpedance): recorded as the controller's /diagnostics keys, once
     a second (a first controller status without them, and another node's status, as well).
+    estimate_scale: also record external_torque_estimate = estimate_scale x the applied
+    generalized torque plus Gaussian noise of 2 N m, converted to the base frame with the
+    estimated theta (as the estimator does).
     """
     from geometry_msgs.msg import Vector3Stamped, WrenchStamped
     from rclpy.serialization import serialize_message
@@ -136,6 +139,9 @@ def synthesise(run_dir, *, zeta=0.5, noise_std=0.0, with_true_state=True, wn=WN,
               '/clock': 'rosgraph_msgs/msg/Clock'}
     if controller_gains is not None:
         topics['/diagnostics'] = 'diagnostic_msgs/msg/DiagnosticArray'
+    if estimate_scale is not None:
+        topics[f'{NS}/external_torque_estimate'] = 'geometry_msgs/msg/WrenchStamped'
+        est_noise = np.random.default_rng(17).normal(0.0, 2.0, tau_gen.shape)
     for topic, type_name in topics.items():
         rec.add_topic(topic, type_name)
     names = ['theta_x', 'theta_y', 'theta_z']
@@ -167,6 +173,11 @@ def synthesise(run_dir, *, zeta=0.5, noise_std=0.0, with_true_state=True, wn=WN,
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (
             float(x) for x in base_from_generalized_torque(theta[k], tau_gen[k]))
         rec.write(f'{NS}/external_torque', serialize_message(w), now, now)
+        if estimate_scale is not None:
+            w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (
+                float(x) for x in base_from_generalized_torque(
+                    theta_est[k], estimate_scale * tau_gen[k] + est_noise[k]))
+            rec.write(f'{NS}/external_torque_estimate', serialize_message(w), now, now)
         if controller_gains is not None and k % int(RATE) == 0:
             statuses = [(f'{NS}/plant', {'steps': k}),
                         (f'{NS}/impedance_controller',
@@ -698,3 +709,32 @@ def test_report_reads_a_truncated_recording(good_run, tmp_path):
     arrays, scenario, recording = report.load_inputs(str(d))
     assert recording.truncated
     assert 0 < len(arrays['impedance_error']['t']) < int(DURATION * RATE) + 1
+
+
+# ---- external torque estimate -------------------------------------------------------------
+@pytest.mark.parametrize('scale, passed', [(1.02, True), (0.93, False)])
+def test_the_estimate_is_checked_against_the_applied_torque(tmp_path, scale, passed):
+    """A recorded estimate 2 % high passes the 5 % check on every axis, one 7 % low fails it;
+    the reported relative error is the bias (the 2 N m noise averages out over the 1 s steady
+    window: 2 / sqrt(1000) = 0.06 N m, 0.6 % of the 10 N m axes)."""
+    synthesise(str(tmp_path), zeta=0.5, estimate_scale=scale)
+    summary = report.run_report(str(tmp_path))
+    rows = {c['name']: c for c in summary['checks'] if c['quantity'] == 'torque_estimate_steady'}
+    assert set(rows) == {f'{a}.torque_estimate_steady' for a in report_merit.AXES}
+    for a, tau in zip(report_merit.AXES, TORQUE):
+        c = rows[f'{a}.torque_estimate_steady']
+        assert c['target'] == pytest.approx(tau, rel=1e-9)
+        assert c['rel_error'] == pytest.approx(abs(scale - 1.0), abs=0.01)
+        assert c['passed'] is passed
+    assert summary['all_passed'] is passed
+    assert summary['torque_estimate']['applicable'] is True
+    assert 'figures/torque_estimate.png' in summary['figures']
+    assert os.path.getsize(tmp_path / 'figures' / 'torque_estimate.png') > 10_000
+
+
+def test_without_the_estimate_there_is_no_estimate_check(good_run):
+    summary = report.run_report(str(good_run))
+    assert not [c for c in summary['checks'] if c['quantity'] == 'torque_estimate_steady']
+    assert summary['torque_estimate'] == {
+        'applicable': False, 'reason': f'{contract.EXTERNAL_TORQUE_ESTIMATE} not recorded'}
+    assert 'figures/torque_estimate.png' not in summary['figures']

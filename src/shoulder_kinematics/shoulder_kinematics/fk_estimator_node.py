@@ -17,6 +17,14 @@ effort) and the estimated motion by the momentum observer of
 shoulder_kinematics.external_torque, and published on external_torque_estimate (base frame,
 the sample's stamp), after platform_state. The observer restarts (INFO log, counted
 `torque_observer_resets`) whenever the estimator restarts or a sample is refused.
+
+Hall-effect sensor monitor (`force_sensor_monitor`, off by default): the estimator also
+subscribes actuator_commands and checks each sample's forces against the force-loop model
+driven by the newest command before the sample (shoulder_kinematics.force_sensor_monitor),
+once the command stream has been continuous for `force_monitor_settle` s (the hardware's
+release ramp out of its safe state is not modelled; a gap in the commands restarts it). A
+sensor found faulty is named (WARN log and /diagnostics) and its predicted force replaces its
+reading in the torque estimate.
 """
 from __future__ import annotations
 
@@ -32,6 +40,7 @@ from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.estimator import EstimatorError, PlausibleEstimator
 from shoulder_kinematics.external_torque import ExternalTorqueEstimator
+from shoulder_kinematics.force_sensor_monitor import ForceSensorMonitor
 from shoulder_kinematics.kinematics import KinematicsError
 from shoulder_kinematics.plausibility import ImplausibleError, RunMonitor, StampError
 from shoulder_kinematics.rotation import quaternion_from_angles
@@ -106,11 +115,115 @@ class FkEstimatorNode(Node):
         self.torque = None
         self.torque_resets = 0
         self.torque_published = 0
+        self._declare_force_monitor()
         if self.torque_on:
             from shoulder_kinematics.dynamics import ShoulderDynamics
             self.torque = ExternalTorqueEstimator(ShoulderDynamics(self.params), gain, cutoff)
             self.pub_torque = self.create_publisher(
                 WrenchStamped, contract.EXTERNAL_TORQUE_ESTIMATE, ri.PUBLISH_QOS)
+
+    def _declare_force_monitor(self):
+        on = ri.declare(
+            self, 'force_sensor_monitor', False,
+            'check each Hall-effect force against the force-loop model driven by '
+            'actuator_commands; a faulty sensor is named (WARN) and its predicted force used in '
+            'the torque estimate; read-only')
+        eps = ri.declare(self, 'force_monitor_bandwidth_error', 0.2,
+                         'relative error of the description\'s force_bandwidth the monitor '
+                         'allows for (its lag-model bound); read-only', float_range_=(0.0, 0.9))
+        self.monitor_settle = ri.declare(
+            self, 'force_monitor_settle', 0.1,
+            'the monitor checks only after the command stream has been continuous this long '
+            '[s] (the hardware\'s release ramp); read-only', float_range_=(0.0, 60.0))
+        self.monitor = None
+        self.monitor_faulty_text = ''
+        if not on:
+            return
+        self.monitor = ForceSensorMonitor(self.params, bandwidth_rel_error=eps)
+        self._commands = {}                  # stamp_ns -> forces (the recent ones)
+        self._pending = []                   # samples waiting for the command before them
+        self._prev_sample = None             # (stamp_ns, t) of the previous sample
+        self._stream_since = None            # t of the first sample checked since a restart
+        self.create_subscription(JointState, contract.ACTUATOR_COMMANDS, self.on_command,
+                                 ri.qos_profile(contract.SYNC_INPUT_QOS))
+        self.get_logger().info(
+            f'Hall-effect force sensor monitor on: threshold {self.monitor.noise_threshold:g} N '
+            f'(noise_sigmas x force_noise_rms) + the lag-model bound (bandwidth within '
+            f'{eps:.0%}), {self.monitor.persistence} samples in a row; commands from '
+            f'{self.resolve_topic_name(contract.ACTUATOR_COMMANDS)}')
+
+    MONITOR_WAIT_SAMPLES = 5     # a sample whose command has not come after this many: gap
+
+    def on_command(self, msg: JointState):
+        try:
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                        'actuator_commands.effort')
+        except contract.MessageError:
+            return                             # the hardware side refuses and reports it
+        self._commands[contract.stamp_to_ns(msg.header.stamp)] = f
+        if len(self._commands) > 200:
+            for k in sorted(self._commands)[:100]:
+                del self._commands[k]
+        self._drain_monitor()
+
+    def _restart_monitor(self):
+        m = self.monitor
+        faulty = set(m.faulty)
+        m.reset()
+        m.faulty = faulty                      # a declared fault stays declared
+        self._stream_since = None
+
+    def _drain_monitor(self):
+        """Check the pending samples in order, each with exactly the command answering the
+        sample before it (the one the hardware held over the period): the sequence of checks
+        does not depend on the arrival order of samples and commands."""
+        m = self.monitor
+        while self._pending:
+            need, t_prev, stamp, t, forces = self._pending[0]
+            if need is not None and need not in self._commands:
+                if len(self._pending) <= self.MONITOR_WAIT_SAMPLES:
+                    return                     # its command may still come
+                need = None                    # lost, or no commands: restart the model
+            self._pending.pop(0)
+            if need is None:
+                self._restart_monitor()
+                m.update(1.0, forces, None)    # the model restarts at the measurement
+                continue
+            if self._stream_since is None:
+                self._stream_since = t
+            if t - self._stream_since < self.monitor_settle:
+                since = self._stream_since     # still settling (release ramp): follow it
+                self._restart_monitor()
+                self._stream_since = since
+                m.update(1.0, forces, None)
+                continue
+            check = m.update(t - t_prev, forces, self._commands[need])
+            for i in check.new:
+                name = contract.ACTUATOR_NAMES[i]
+                self.monitor_faulty_text = (
+                    f'Hall-effect force sensor of {name} faulty: reads {check.residual[i]:+.1f}'
+                    f' N from the force-loop model (threshold {check.threshold[i]:.1f} N) at '
+                    f'{t:.3f} s; its predicted force replaces it in the torque estimate')
+                self.get_logger().warn(self.monitor_faulty_text)
+                self.publish_diagnostics()
+
+    def _monitor_replacements(self, stamp_ns: int, t: float, forces):
+        """Queue this sample for the Hall monitor; {index: predicted force} of the sensors
+        declared faulty so far (the model's latest prediction)."""
+        if self.monitor is None:
+            return None
+        prev = self._prev_sample
+        self._prev_sample = (stamp_ns, t)
+        self._pending.append((prev[0] if prev else None, prev[1] if prev else None,
+                              stamp_ns, t, forces))
+        self._drain_monitor()
+        return self.monitor.replacements()
+
+    def _hall_diagnostics(self, level, text):
+        """WARN (at least) while a Hall sensor is declared faulty."""
+        if not self.monitor_faulty_text or level != DiagnosticStatus.OK:
+            return level, text
+        return DiagnosticStatus.WARN, self.monitor_faulty_text
 
     def _log_torque_observer(self):
         if self.torque is None:
@@ -146,8 +259,10 @@ class FkEstimatorNode(Node):
             self.counts['torque_unusable'] = self.counts.get('torque_unusable', 0) + 1
             self._torque_reset('the sample\'s forces are unusable')
             return
+        replaced = self._monitor_replacements(contract.stamp_to_ns(msg.header.stamp),
+                                              est.stamp, forces)
         try:
-            t = self.torque.update(est.stamp, est.theta, est.theta_dot, forces)
+            t = self.torque.update(est.stamp, est.theta, est.theta_dot, forces, replaced)
         except (ValueError, np.linalg.LinAlgError) as exc:
             self._torque_reset(f'observer update failed: {exc}')
             return
@@ -160,13 +275,18 @@ class FkEstimatorNode(Node):
         self.torque_published += 1
 
     def _torque_diag_values(self) -> dict:
+        if self.monitor is not None:
+            hall = {'hall_faulty': ','.join(contract.ACTUATOR_NAMES[i]
+                                            for i in sorted(self.monitor.faulty))}
+        else:
+            hall = {}
         if self.torque is None:
-            return {'torque_observer': False}
+            return {'torque_observer': False, **hall}
         return {'torque_observer': True,
                 'torque_observer_gain': float(self.torque.gain[0]),
                 'torque_observer_input_cutoff_hz': self.torque.input_cutoff_hz,
                 'torque_estimates': self.torque_published,
-                'torque_observer_resets': self.torque_resets}
+                'torque_observer_resets': self.torque_resets, **hall}
 
     # ------------------------------------------------------------------ samples
     def reject(self, why: str, kind: str):
@@ -245,6 +365,7 @@ class FkEstimatorNode(Node):
                          f'{self.counts["clock_jumps"]} clock jumps')
         else:
             level, text = DiagnosticStatus.OK, 'ok'
+        level, text = self._hall_diagnostics(level, text)
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(

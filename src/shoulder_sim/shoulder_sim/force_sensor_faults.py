@@ -72,3 +72,11 @@ def hall_fault_from_parameters(node):
         raise ri.fatal(node, str(exc))
     node.get_logger().warn(f'simulated sensor fault: {fault.describe()}')
     return fault
+
+
+class HallFaultParameters:
+    """Mixin for the plant node: `declare_hall_fault()` declares the parameters above; being
+    in the node's class hierarchy, this module's declarations appear in the node's --help."""
+
+    def declare_hall_fault(self):
+        return hall_fault_from_parameters(self)

@@ -31,12 +31,13 @@ from std_srvs.srv import Trigger
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.rotation import base_from_generalized_torque
+from shoulder_sim.force_sensor_faults import HallFaultParameters
 from shoulder_sim.hardware_interface import HardwareInterface, HardwareSample
 from shoulder_sim.plant import PlantSimulator, PlantStateError, hold_force
 from shoulder_sim.scenario import TorquePulse, pulses_torque
 
 
-class PlantNode(HardwareInterface):
+class PlantNode(HardwareInterface, HallFaultParameters):
     status_name = 'plant'
 
     def __init__(self):
@@ -63,8 +64,7 @@ class PlantNode(HardwareInterface):
         if len(self.theta0) != 3:
             raise ri.fatal(self, 'initial_theta must have 3 values')
         self.pulses = self._pulses(p_start, p_end, p_tau, p_rise)
-        from shoulder_sim.force_sensor_faults import hall_fault_from_parameters
-        self.hall_fault = hall_fault_from_parameters(self)    # simulated Hall sensor fault
+        self.hall_fault = self.declare_hall_fault()    # simulated Hall sensor fault, or None
         self.lockstep = self.mode == 'lockstep'
         self.defer_sampling = True      # the simulation starts on a matched publisher / sim/start
         self.sim = None

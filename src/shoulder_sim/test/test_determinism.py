@@ -49,8 +49,10 @@ PLANT_COMMAND_TIMEOUT = 30.0
 MIN_COMPARED_S = 0.8
 
 
-def short_scenario(path: Path) -> Path:
-    """contact_release, shortened: the reference move, then a torque pulse, noise on."""
+def short_scenario(path: Path, source: str = 'measured') -> Path:
+    """contact_release, shortened: the reference move, then a torque pulse, noise on; the
+    controller's tau_e from `source` (estimated: the estimator's external_torque_estimate of
+    the same stamp, matched like the measured torque)."""
     tree = yaml.safe_load(SCENARIO.read_text())
     tree['name'] = path.stem
     tree['duration'] = DURATION
@@ -60,6 +62,8 @@ def short_scenario(path: Path) -> Path:
     tree['external_torque'] = {'pulses': [{'start': 0.45, 'end': 0.75,
                                            'torque': [20.0, 10.0, 10.0]}]}
     assert tree['sensor_noise']['enabled'] is True     # noisy: the estimator's input varies
+    if source != 'measured':
+        tree['controller'] = {'external_torque_source': source}
     path.write_text(yaml.safe_dump(tree, sort_keys=False))
     return path
 
@@ -145,7 +149,7 @@ def controller_counts(rec) -> dict:
     return last
 
 
-def replay(rec, scenario: Path):
+def replay(rec, scenario: Path, source: str = 'measured'):
     """The library controller fed, per stamp, the recorded inputs of that stamp.
 
     Returns (stamps, forces): what the node must have commanded if it computed every sample
@@ -166,7 +170,8 @@ def replay(rec, scenario: Path):
                     [(int(round(w['time'] * 1e9)), list(w['position']), [])
                      for w in sc['reference']['waypoints']])
     a = topic_arrays(rec)
-    torque = dict(zip(a['external_torque']['stamp_ns'].tolist(), a['external_torque']['torque_base']))
+    key = 'external_torque' if source == 'measured' else 'external_torque_estimate'
+    torque = dict(zip(a[key]['stamp_ns'].tolist(), a[key]['torque_base']))
     forces = dict(zip(a['actuator_states']['stamp_ns'].tolist(), a['actuator_states']['effort']))
     st = a['platform_state']
     out = [c.step(k, th, thd, torque[k], forces[k]).forces
@@ -174,8 +179,9 @@ def replay(rec, scenario: Path):
     return st['stamp_ns'], np.array(out)
 
 
-def test_two_lockstep_runs_give_identical_commands(tmp_path):
-    sc = short_scenario(tmp_path / 'determinism.yaml')
+@pytest.mark.parametrize('source', ['measured', 'estimated'])
+def test_two_lockstep_runs_give_identical_commands(tmp_path, source):
+    sc = short_scenario(tmp_path / 'determinism.yaml', source)
     runs = {}
     runs['idle'] = run_bringup(tmp_path, 'idle', sc)
     with Busy(BUSY):
@@ -224,7 +230,7 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
         # between samples)
         # (the recorder stops while the last sample is in flight: its state or its command
         # may be missing at the very end; the samples the plant stepped on are all there)
-        r_stamps, r_forces = replay(rec, sc)
+        r_stamps, r_forces = replay(rec, sc, source)
         m = min(len(stamps), len(r_stamps))
         assert m >= int(round(MIN_COMPARED_S * RATE_HZ))
         assert np.array_equal(r_stamps[:m], stamps[:m])

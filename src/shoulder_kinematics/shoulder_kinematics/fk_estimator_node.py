@@ -139,6 +139,9 @@ class FkEstimatorNode(Node):
         self.monitor_faulty_text = ''
         if not on:
             return
+        if not self.torque_on:
+            raise ri.fatal(self, 'force_sensor_monitor needs torque_observer: the monitor '
+                                 'serves the torque estimate (it runs with each estimate)')
         self.monitor = ForceSensorMonitor(self.params, bandwidth_rel_error=eps)
         self._commands = {}                  # stamp_ns -> forces (the recent ones)
         self._pending = []                   # samples waiting for the command before them

@@ -153,7 +153,10 @@ def replay(rec, scenario: Path, source: str = 'measured'):
     """The library controller fed, per stamp, the recorded inputs of that stamp.
 
     Returns (stamps, forces): what the node must have commanded if it computed every sample
-    from platform_state, external_torque and actuator_states of the same stamp.
+    from platform_state, external_torque (or external_torque_estimate) and actuator_states of
+    the same stamp, the forces passed through the node's own force-loop check
+    (input_checks.InputChecks: forces the force loop cannot have delivered are not used for
+    that sample's compensation; a deterministic verdict on the inputs, not a timing fallback).
     """
     from shoulder_description import load_parameters
     from shoulder_impedance import controller as ctl
@@ -173,9 +176,18 @@ def replay(rec, scenario: Path, source: str = 'measured'):
     key = 'external_torque' if source == 'measured' else 'external_torque_estimate'
     torque = dict(zip(a[key]['stamp_ns'].tolist(), a[key]['torque_base']))
     forces = dict(zip(a['actuator_states']['stamp_ns'].tolist(), a['actuator_states']['effort']))
+    from shoulder_impedance.input_checks import ForceLoopMismatch, InputChecks
+    checks = InputChecks(load_parameters())
     st = a['platform_state']
-    out = [c.step(k, th, thd, torque[k], forces[k]).forces
-           for k, th, thd in zip(st['stamp_ns'].tolist(), st['position'], st['velocity'])]
+    out = []
+    for k, th, thd in zip(st['stamp_ns'].tolist(), st['position'], st['velocity']):
+        f = forces[k]
+        try:
+            checks.check_forces(k, f)
+        except ForceLoopMismatch:
+            f = None
+        out.append(c.step(k, th, thd, torque[k], f).forces)
+        checks.commanded(k, out[-1])
     return st['stamp_ns'], np.array(out)
 
 
@@ -221,10 +233,14 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path, source):
     assert np.ptp(e0[:n], axis=0).max() > 10.0
     print(f'determinism: {n} actuator_commands compared, all bit-identical')
     for name, (stamps, effort, rec) in data.items():
-        # the controller had the inputs of every sample: no fallback was used
+        # the controller had the inputs of every sample: no timing fallback was used (forces
+        # not used are only those its force-loop check refused, a verdict on their values;
+        # with the measured torque none)
         d = controller_counts(rec)
-        for key in ('torque_missing', 'forces_missing'):
-            assert int(d[key]) == 0, (name, key, d)
+        assert int(d['torque_missing']) == 0, (name, d)
+        assert int(d['forces_missing']) == int(d['force_loop_mismatch']), (name, d)
+        if source == 'measured':
+            assert int(d['forces_missing']) == 0, (name, d)
         # and each command is the one the inputs of its own stamp give (library replay;
         # another process: compared within 1e-9 relative, far below any input's change
         # between samples)

@@ -163,3 +163,52 @@ def test_controller_on_the_estimate_runs_without_external_torque(ros_graph):
     d = diag.wait_for(CTL_STATUS, lambda d: rg.count(d, 'samples') >= 30, what='30 samples')
     assert rg.count(d, 'torque_missing') == 0
     assert 'tau_e source estimated' in g.logs(200)
+
+
+def test_controller_with_no_torque_source_needs_only_the_state(ros_graph):
+    """external_torque_source none: tau_e = 0 in the law, no torque topic subscribed; every
+    sample is computed from platform_state alone (force-lag compensation off) and equals the
+    library's with tau_base None."""
+    from sensor_msgs.msg import JointState
+    from shoulder_impedance import controller as ctl
+    from shoulder_impedance.gains import design_gains, hz_to_rad_s
+    g = ros_graph
+    g.start('shoulder_impedance', 'impedance_controller',
+            {'external_torque_source': 'none', 'force_lag_compensation': False,
+             'residual_filter_hz': 0.0})
+    node = g.init_ros()
+    qos = rg.test_qos()
+    pub_state = node.create_publisher(JointState, contract.PLATFORM_STATE, qos)
+    cmds = rg.Collector(g, JointState, contract.ACTUATOR_COMMANDS, qos)
+    diag = rg.DiagnosticsWatcher(g)
+    first = rg.wait_for_diagnostics(g, diag, CTL_STATUS)
+    assert first['external_torque_source'] == 'none'
+    assert first['required_inputs'] == contract.PLATFORM_STATE
+    g.wait_for_subscribers(pub_state)
+    for topic in (contract.EXTERNAL_TORQUE, contract.EXTERNAL_TORQUE_ESTIMATE):
+        assert node.count_subscribers(contract.resolve(topic)) == 0
+    lib = ctl.ImpedanceController(load_parameters(), design_gains(hz_to_rad_s(4.0), 0.5,
+                                                                  [0.5, 0.5, 0.1]),
+                                  force_lag_compensation=False, residual_filter_hz=0.0)
+    for k in range(10):
+        stamp = T0_NS + k * DT_NS
+        theta = np.array([0.02, -0.01, 0.03]) + 1e-4 * k
+        s = JointState()
+        s.header.stamp = rg.make_stamp(stamp)
+        s.name = list(contract.JOINT_NAMES)
+        s.position = [float(x) for x in theta]
+        s.velocity = [0.1, 0.0, 0.0]
+        pub_state.publish(s)
+        cmd = cmds.wait_for_stamp(stamp)
+        ref = lib.step(stamp, theta, [0.1, 0.0, 0.0], None, None)
+        np.testing.assert_allclose(cmd.effort, ref.forces, rtol=1e-9, atol=1e-9)
+    assert 'tau_e source none' in g.logs(200)
+
+
+def test_an_unknown_torque_source_is_refused_at_start(ros_graph):
+    g = ros_graph
+    proc = g.start('shoulder_impedance', 'impedance_controller',
+                   {'external_torque_source': 'sensor'})
+    proc.wait_exit(60.0)
+    assert proc.returncode == 2
+    assert 'external_torque_source must be one of measured, estimated, none' in g.logs(200)

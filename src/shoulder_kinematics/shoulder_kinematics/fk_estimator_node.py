@@ -17,19 +17,37 @@ at once, and on every heartbeat); a fault detected but not isolated within
 `lvdt_isolation_window` stops the estimate for good (ERROR, every later sample rejected as
 `lvdt_fault`): the controller then has nothing to command and the hardware side goes to its
 safe state on its command timeout, the path of any estimator fault.
+
+External torque estimate (`torque_observer`, on by default): for every published sample the
+external torque tau_e is estimated from the sample's Hall-effect forces (actuator_states
+effort) and the estimated motion by the momentum observer of
+shoulder_kinematics.external_torque, and published on external_torque_estimate (base frame,
+the sample's stamp), after platform_state. The observer restarts (INFO log, counted
+`torque_observer_resets`) whenever the estimator restarts or a sample is refused.
+
+Hall-effect sensor monitor (`force_sensor_monitor`, off by default): the estimator also
+subscribes actuator_commands and checks each sample's forces against the force-loop model
+driven by the newest command before the sample (shoulder_kinematics.force_sensor_monitor),
+once the command stream has been continuous for `force_monitor_settle` s (the hardware's
+release ramp out of its safe state is not modelled; a gap in the commands restarts it). A
+sensor found faulty is named (WARN log and /diagnostics) and its predicted force replaces its
+reading in the torque estimate.
 """
 from __future__ import annotations
 
 import sys
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.estimator import EstimatorError, LvdtFaultError, PlausibleEstimator
+from shoulder_kinematics.external_torque import ExternalTorqueEstimator
+from shoulder_kinematics.force_sensor_monitor import ForceSensorMonitor
 from shoulder_kinematics.kinematics import KinematicsError
 from shoulder_kinematics.plausibility import ImplausibleError, RunMonitor, StampError
 from shoulder_kinematics.rotation import quaternion_from_angles
@@ -70,6 +88,7 @@ class FkEstimatorNode(Node):
                                 'seconds of sample history the isolation judges the motion on',
                                 float_range_=(0.02, 2.0))
         self.params = ri.load_description(params_file)
+        self._declare_torque_observer()
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
                                             jump_samples=jump, lvdt_fault_isolation=isolation,
                                             lvdt_isolation_window=iso_window,
@@ -93,6 +112,7 @@ class FkEstimatorNode(Node):
         self.last_stamp = None
         self.outside = False
         ri.heartbeat_timer(self, self.publish_diagnostics)
+        self._log_torque_observer()
         self.get_logger().info(
             f'fk_estimator: {self.resolve_topic_name(contract.ACTUATOR_STATES)} -> '
             f'{self.resolve_topic_name(contract.PLATFORM_STATE)}, velocity cutoff {cutoff:g} Hz, '
@@ -102,7 +122,203 @@ class FkEstimatorNode(Node):
             f'rad/s, angles within [{b.estimation_limits[0]:.4g}, '
             f'{b.estimation_limits[1]:.4g}] rad')
 
+    # ------------------------------------------------------------------ external torque
+    def _declare_torque_observer(self):
+        self.torque_on = ri.declare(
+            self, 'torque_observer', True,
+            'estimate the external torque from the Hall-effect forces (momentum observer) and '
+            'publish it on external_torque_estimate; read-only')
+        gain = ri.declare(
+            self, 'torque_observer_gain', 600.0,
+            'bandwidth K_O of the momentum observer [1/s]: the estimate follows tau_e as a '
+            'first-order low-pass 1 / (1 + s / K_O); its noise grows as K_O (velocity noise '
+            'times K_O M); read-only', float_range_=(0.1, 5000.0))
+        cutoff = ri.declare(
+            self, 'torque_observer_input_cutoff_hz', 64.0,
+            'first-order low-pass applied alike to theta_dot and to the actuator torque before '
+            'the observer (keeps them time-aligned, cuts the velocity noise of the estimate); '
+            '0: off; read-only', float_range_=(0.0, 5000.0))
+        self.torque = None
+        self.torque_resets = 0
+        self.torque_published = 0
+        self._declare_force_monitor()
+        if self.torque_on:
+            from shoulder_kinematics.dynamics import ShoulderDynamics
+            self.torque = ExternalTorqueEstimator(ShoulderDynamics(self.params), gain, cutoff)
+            self.pub_torque = self.create_publisher(
+                WrenchStamped, contract.EXTERNAL_TORQUE_ESTIMATE, ri.PUBLISH_QOS)
+
+    def _declare_force_monitor(self):
+        on = ri.declare(
+            self, 'force_sensor_monitor', False,
+            'check each Hall-effect force against the force-loop model driven by '
+            'actuator_commands; a faulty sensor is named (WARN) and its predicted force used in '
+            'the torque estimate; read-only')
+        eps = ri.declare(self, 'force_monitor_bandwidth_error', 0.2,
+                         'relative error of the description\'s force_bandwidth the monitor '
+                         'allows for (its lag-model bound); read-only', float_range_=(0.0, 0.9))
+        self.monitor_settle = ri.declare(
+            self, 'force_monitor_settle', 0.1,
+            'the monitor checks only after the command stream has been continuous this long '
+            '[s] (the hardware\'s release ramp); read-only', float_range_=(0.0, 60.0))
+        self.monitor = None
+        self.monitor_faulty_text = ''
+        if not on:
+            return
+        if not self.torque_on:
+            raise ri.fatal(self, 'force_sensor_monitor needs torque_observer: the monitor '
+                                 'serves the torque estimate (it runs with each estimate)')
+        self.monitor = ForceSensorMonitor(self.params, bandwidth_rel_error=eps)
+        self._commands = {}                  # stamp_ns -> forces (the recent ones)
+        self._pending = []                   # samples waiting for the command before them
+        self._prev_sample = None             # (stamp_ns, t) of the previous sample
+        self._stream_since = None            # t of the first sample checked since a restart
+        self.create_subscription(JointState, contract.ACTUATOR_COMMANDS, self.on_command,
+                                 ri.qos_profile(contract.SYNC_INPUT_QOS))
+        self.get_logger().info(
+            f'Hall-effect force sensor monitor on: threshold {self.monitor.noise_threshold:g} N '
+            f'(noise_sigmas x force_noise_rms) + the lag-model bound (bandwidth within '
+            f'{eps:.0%}), {self.monitor.persistence} samples in a row; commands from '
+            f'{self.resolve_topic_name(contract.ACTUATOR_COMMANDS)}')
+
+    MONITOR_WAIT_SAMPLES = 5     # a sample whose command has not come after this many: gap
+
+    def on_command(self, msg: JointState):
+        try:
+            f = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                        'actuator_commands.effort')
+        except contract.MessageError:
+            return                             # the hardware side refuses and reports it
+        self._commands[contract.stamp_to_ns(msg.header.stamp)] = f
+        if len(self._commands) > 200:
+            for k in sorted(self._commands)[:100]:
+                del self._commands[k]
+        self._drain_monitor()
+
+    def _restart_monitor(self):
+        m = self.monitor
+        faulty = set(m.faulty)
+        m.reset()
+        m.faulty = faulty                      # a declared fault stays declared
+        self._stream_since = None
+
+    def _drain_monitor(self):
+        """Check the pending samples in order, each with exactly the command answering the
+        sample before it (the one the hardware held over the period): the sequence of checks
+        does not depend on the arrival order of samples and commands."""
+        m = self.monitor
+        while self._pending:
+            need, t_prev, stamp, t, forces = self._pending[0]
+            if need is not None and need not in self._commands:
+                if len(self._pending) <= self.MONITOR_WAIT_SAMPLES:
+                    return                     # its command may still come
+                need = None                    # lost, or no commands: restart the model
+            self._pending.pop(0)
+            if need is None:
+                self._restart_monitor()
+                m.update(1.0, forces, None)    # the model restarts at the measurement
+                continue
+            if self._stream_since is None:
+                self._stream_since = t
+            if t - self._stream_since < self.monitor_settle:
+                since = self._stream_since     # still settling (release ramp): follow it
+                self._restart_monitor()
+                self._stream_since = since
+                m.update(1.0, forces, None)
+                continue
+            check = m.update(t - t_prev, forces, self._commands[need])
+            for i in check.new:
+                name = contract.ACTUATOR_NAMES[i]
+                self.monitor_faulty_text = (
+                    f'Hall-effect force sensor of {name} faulty: reads {check.residual[i]:+.1f}'
+                    f' N from the force-loop model (threshold {check.threshold[i]:.1f} N) at '
+                    f'{t:.3f} s; its predicted force replaces it in the torque estimate')
+                self.get_logger().warn(self.monitor_faulty_text)
+                self.publish_diagnostics()
+
+    def _monitor_replacements(self, stamp_ns: int, t: float, forces):
+        """Queue this sample for the Hall monitor; {index: predicted force} of the sensors
+        declared faulty so far (the model's latest prediction)."""
+        if self.monitor is None:
+            return None
+        prev = self._prev_sample
+        self._prev_sample = (stamp_ns, t)
+        self._pending.append((prev[0] if prev else None, prev[1] if prev else None,
+                              stamp_ns, t, forces))
+        self._drain_monitor()
+        return self.monitor.replacements()
+
+    def _hall_diagnostics(self, level, text):
+        """WARN (at least) while a Hall sensor is declared faulty."""
+        if not self.monitor_faulty_text or level != DiagnosticStatus.OK:
+            return level, text
+        return DiagnosticStatus.WARN, self.monitor_faulty_text
+
+    def _log_torque_observer(self):
+        if self.torque is None:
+            self.get_logger().info('external torque observer off (torque_observer false): '
+                                   'no external_torque_estimate')
+            return
+        self.get_logger().info(
+            f'external torque observer: momentum observer, gain '
+            f'{float(self.torque.gain[0]):g} 1/s (time constant '
+            f'{1e3 / float(self.torque.gain[0]):.3g} ms), input low-pass '
+            f'{self.torque.input_cutoff_hz:g} Hz, from the actuator_states forces -> '
+            f'{self.resolve_topic_name(contract.EXTERNAL_TORQUE_ESTIMATE)} (base frame)')
+
+    def _torque_reset(self, why: str):
+        """Restart the observer (its history no longer describes the motion)."""
+        if self.torque is None or not self.torque.observer.started:
+            return
+        self.torque.reset()
+        self.torque_resets += 1
+        self.throttled.info(f'external torque observer restarted: {why}')
+
+    def _torque_update(self, msg, est):
+        """tau_e of one published sample -> external_torque_estimate (same stamp)."""
+        if self.torque is None:
+            return
+        try:
+            forces = contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                             'actuator_states.effort')
+        except contract.MessageError as exc:
+            self.last_error = f'no external torque estimate for this sample: {exc}'
+            self.throttled.warn(self.last_error)
+            self.counts['torque_unusable'] = self.counts.get('torque_unusable', 0) + 1
+            self._torque_reset('the sample\'s forces are unusable')
+            return
+        replaced = self._monitor_replacements(contract.stamp_to_ns(msg.header.stamp),
+                                              est.stamp, forces)
+        try:
+            t = self.torque.update(est.stamp, est.theta, est.theta_dot, forces, replaced)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self._torque_reset(f'observer update failed: {exc}')
+            return
+        out = WrenchStamped()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = contract.BASE_FRAME
+        q = out.wrench.torque
+        q.x, q.y, q.z = (float(v) for v in t.base)
+        self.pub_torque.publish(out)
+        self.torque_published += 1
+
+    def _torque_diag_values(self) -> dict:
+        if self.monitor is not None:
+            hall = {'hall_faulty': ','.join(contract.ACTUATOR_NAMES[i]
+                                            for i in sorted(self.monitor.faulty))}
+        else:
+            hall = {}
+        if self.torque is None:
+            return {'torque_observer': False, **hall}
+        return {'torque_observer': True,
+                'torque_observer_gain': float(self.torque.gain[0]),
+                'torque_observer_input_cutoff_hz': self.torque.input_cutoff_hz,
+                'torque_estimates': self.torque_published,
+                'torque_observer_resets': self.torque_resets, **hall}
+
+    # ------------------------------------------------------------------ samples
     def reject(self, why: str, kind: str):
+        self._torque_reset(f'sample refused ({kind})')
         self.rejected += 1
         self.counts[kind] += 1
         self.last_error = why
@@ -140,6 +356,7 @@ class FkEstimatorNode(Node):
         t = contract.stamp_to_sec(msg.header.stamp)
         self.run.good()
         if est.jump:
+            self._torque_reset('clock jump: the estimator restarted')
             self.counts['clock_jumps'] += 1
             self.get_logger().warn(
                 f'clock jump: stamps moved from {self.estimator.guard.jump_from * 1e-9:.6f} s '
@@ -168,6 +385,7 @@ class FkEstimatorNode(Node):
             o = pose.pose.orientation
             o.x, o.y, o.z, o.w = (float(v) for v in q)
             self.pub_pose.publish(pose)
+        self._torque_update(msg, est)
 
     def lvdt_event(self):
         """Log and publish the LVDT monitor's news of the last accepted sample."""
@@ -211,6 +429,7 @@ class FkEstimatorNode(Node):
             level, text = DiagnosticStatus.WARN, (
                 f'LVDT inconsistency detected at t = {mon.detected_at:.3f} s, isolating '
                 f'(four-length estimate meanwhile)')
+        level, text = self._hall_diagnostics(level, text)
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(
@@ -219,7 +438,7 @@ class FkEstimatorNode(Node):
              'rejected_run': self.run.run, 'outside_workspace_now': self.outside,
              'last_residual_m': f'{self.last_residual:.3e}',
              'max_residual_m': f'{self.max_residual_seen:.3e}',
-             'last_stamp': self.last_stamp,
+             'last_stamp': self.last_stamp, **self._torque_diag_values(),
              **({'lvdt_excluded': contract.ACTUATOR_NAMES[self.estimator.excluded()]
                  if self.estimator.excluded() is not None else '',
                  'lvdt_state': self.estimator.monitor.state}

@@ -101,6 +101,11 @@ class Throttled:
             return f'{text} ({left_out} more like it in the last {now - last:.1f} s)'
         return text
 
+    def info(self, text: str) -> None:
+        line = self._due(text)
+        if line is not None:
+            self._logger.info(line)
+
     def warn(self, text: str) -> None:
         line = self._due(text)
         if line is not None:

@@ -31,13 +31,14 @@ from std_srvs.srv import Trigger
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
 from shoulder_kinematics.rotation import base_from_generalized_torque
+from shoulder_sim.force_sensor_faults import HallFaultParameters
 from shoulder_sim.hardware_interface import HardwareError, HardwareInterface, HardwareSample
 from shoulder_sim.plant import ACTUATOR_MODELS, PlantSimulator, PlantStateError, hold_force
 from shoulder_sim.scenario import TorquePulse, pulses_torque
 from shoulder_sim.sensor_faults import LvdtFault, LvdtFaultModel, SensorFaultError
 
 
-class PlantNode(HardwareInterface):
+class PlantNode(HardwareInterface, HallFaultParameters):
     status_name = 'plant'
 
     def __init__(self):
@@ -104,6 +105,7 @@ class PlantNode(HardwareInterface):
         if len(self.theta0) != 3:
             raise ri.fatal(self, 'initial_theta must have 3 values')
         self.pulses = self._pulses(p_start, p_end, p_tau, p_rise)
+        self.hall_fault = self.declare_hall_fault()    # simulated Hall sensor fault, or None
         self.lockstep = self.mode == 'lockstep'
         self.defer_sampling = True      # the simulation starts on a matched publisher / sim/start
         self.sim = None
@@ -173,9 +175,10 @@ class PlantNode(HardwareInterface):
         # the scenario's torque is sampled at the control rate and held over the period
         self.tau_gen = np.array(pulses_torque(self.pulses, t))
         s = self.sim.sense()
+        forces = s.forces if self.hall_fault is None else self.hall_fault.apply(t, s.forces)
         return HardwareSample(stamp_ns=self.k * self.period_ns,
                               lengths=self.lvdt_faults.apply(t, s.lengths),
-                              forces=s.forces,
+                              forces=forces,
                               torque=base_from_generalized_torque(self.sim.theta, self.tau_gen))
 
     def write(self, forces):

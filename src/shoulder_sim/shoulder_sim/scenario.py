@@ -5,6 +5,10 @@ sensor-noise switch and seed, the control rate and the duration. Files are YAML;
 installed ones live in share/shoulder_sim/config/scenarios/ and are found by name. Unknown keys
 and bad values are refused with a ScenarioError that names the key.
 
+The optional `controller` section sets controller parameters of the run:
+`external_torque_source` (measured | estimated | none; default measured), passed to the
+impedance controller by bringup.
+
 External torques are generalized torques (conjugate to theta_dot, seed eq. 14 sign), as the
 paper's experiments state them per axis theta_x, theta_y, theta_z.
 """
@@ -76,6 +80,8 @@ class Scenario:
             return {}
         return {'lvdt_fault_actuator': f.actuator, 'lvdt_fault_kind': f.kind,
                 'lvdt_fault_start': float(f.start), 'lvdt_fault_rate': float(f.rate)}
+    # the optional `controller` section: the controller's tau_e source
+    external_torque_source: str = 'measured'
 
     def external_torque(self, t: float) -> tuple[float, float, float]:
         """Generalized external torque at time t (sum of the active pulses) [N m]."""
@@ -97,6 +103,19 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
         'impedance', 'sensor_noise', 'sensor_faults', 'estimator', 'plant'}
 _ESTIMATOR = {'lvdt_fault_isolation': bool}     # fk_estimator parameters a scenario may set
+_TOP |= {'controller'}
+# controller.external_torque_source: the values the impedance controller accepts
+EXTERNAL_TORQUE_SOURCES = ('measured', 'estimated', 'none')
+
+
+def _controller_section(v: Any) -> dict:
+    """The validated `controller` section: {'external_torque_source': ...}."""
+    c = _mapping('controller', v, {'external_torque_source'}, set())
+    source = c.get('external_torque_source', 'measured')
+    if source not in EXTERNAL_TORQUE_SOURCES:
+        raise ScenarioError(f'controller.external_torque_source: expected one of '
+                            f'{", ".join(EXTERNAL_TORQUE_SOURCES)}, got {source!r}')
+    return {'external_torque_source': source}
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -212,11 +231,13 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     for k, v in est.items():
         if not isinstance(v, _ESTIMATOR[k]):
             raise ScenarioError(f'estimator.{k}: expected true or false, got {v!r}')
+    controller = _controller_section(top.get('controller', {}))
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
                     noise_seed=seed, actuator_model=actuator_model, source_file=source_file,
-                    raw=dict(top), lvdt_fault=lvdt_fault, estimator=dict(est))
+                    raw=dict(top), lvdt_fault=lvdt_fault, estimator=dict(est),
+                    external_torque_source=controller['external_torque_source'])
 
 
 def _sensor_faults(v: Any, duration: float):

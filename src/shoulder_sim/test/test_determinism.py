@@ -49,8 +49,10 @@ PLANT_COMMAND_TIMEOUT = 30.0
 MIN_COMPARED_S = 0.8
 
 
-def short_scenario(path: Path) -> Path:
-    """contact_release, shortened: the reference move, then a torque pulse, noise on."""
+def short_scenario(path: Path, source: str = 'measured') -> Path:
+    """contact_release, shortened: the reference move, then a torque pulse, noise on; the
+    controller's tau_e from `source` (estimated: the estimator's external_torque_estimate of
+    the same stamp, matched like the measured torque)."""
     tree = yaml.safe_load(SCENARIO.read_text())
     tree['name'] = path.stem
     tree['duration'] = DURATION
@@ -60,6 +62,8 @@ def short_scenario(path: Path) -> Path:
     tree['external_torque'] = {'pulses': [{'start': 0.45, 'end': 0.75,
                                            'torque': [20.0, 10.0, 10.0]}]}
     assert tree['sensor_noise']['enabled'] is True     # noisy: the estimator's input varies
+    if source != 'measured':
+        tree['controller'] = {'external_torque_source': source}
     path.write_text(yaml.safe_dump(tree, sort_keys=False))
     return path
 
@@ -145,11 +149,14 @@ def controller_counts(rec) -> dict:
     return last
 
 
-def replay(rec, scenario: Path):
+def replay(rec, scenario: Path, source: str = 'measured'):
     """The library controller fed, per stamp, the recorded inputs of that stamp.
 
     Returns (stamps, forces): what the node must have commanded if it computed every sample
-    from platform_state, external_torque and actuator_states of the same stamp.
+    from platform_state, external_torque (or external_torque_estimate) and actuator_states of
+    the same stamp, the forces passed through the node's own force-loop check
+    (input_checks.InputChecks: forces the force loop cannot have delivered are not used for
+    that sample's compensation; a deterministic verdict on the inputs, not a timing fallback).
     """
     from shoulder_description import load_parameters
     from shoulder_impedance import controller as ctl
@@ -166,16 +173,27 @@ def replay(rec, scenario: Path):
                     [(int(round(w['time'] * 1e9)), list(w['position']), [])
                      for w in sc['reference']['waypoints']])
     a = topic_arrays(rec)
-    torque = dict(zip(a['external_torque']['stamp_ns'].tolist(), a['external_torque']['torque_base']))
+    key = 'external_torque' if source == 'measured' else 'external_torque_estimate'
+    torque = dict(zip(a[key]['stamp_ns'].tolist(), a[key]['torque_base']))
     forces = dict(zip(a['actuator_states']['stamp_ns'].tolist(), a['actuator_states']['effort']))
+    from shoulder_impedance.input_checks import ForceLoopMismatch, InputChecks
+    checks = InputChecks(load_parameters())
     st = a['platform_state']
-    out = [c.step(k, th, thd, torque[k], forces[k]).forces
-           for k, th, thd in zip(st['stamp_ns'].tolist(), st['position'], st['velocity'])]
+    out = []
+    for k, th, thd in zip(st['stamp_ns'].tolist(), st['position'], st['velocity']):
+        f = forces[k]
+        try:
+            checks.check_forces(k, f)
+        except ForceLoopMismatch:
+            f = None
+        out.append(c.step(k, th, thd, torque[k], f).forces)
+        checks.commanded(k, out[-1])
     return st['stamp_ns'], np.array(out)
 
 
-def test_two_lockstep_runs_give_identical_commands(tmp_path):
-    sc = short_scenario(tmp_path / 'determinism.yaml')
+@pytest.mark.parametrize('source', ['measured', 'estimated'])
+def test_two_lockstep_runs_give_identical_commands(tmp_path, source):
+    sc = short_scenario(tmp_path / 'determinism.yaml', source)
     runs = {}
     runs['idle'] = run_bringup(tmp_path, 'idle', sc)
     with Busy(BUSY):
@@ -221,16 +239,20 @@ def test_two_lockstep_runs_give_identical_commands(tmp_path):
         assert np.ptp(e0[:n], axis=0).max() > 10.0
         print(f'determinism: idle vs {other}: {n} actuator_commands compared, all bit-identical')
     for name, (stamps, effort, rec) in data.items():
-        # the controller had the inputs of every sample: no fallback was used
+        # the controller had the inputs of every sample: no timing fallback was used (forces
+        # not used are only those its force-loop check refused, a verdict on their values;
+        # with the measured torque none)
         d = controller_counts(rec)
-        for key in ('torque_missing', 'forces_missing'):
-            assert int(d[key]) == 0, (name, key, d)
+        assert int(d['torque_missing']) == 0, (name, d)
+        assert int(d['forces_missing']) == int(d['force_loop_mismatch']), (name, d)
+        if source == 'measured':
+            assert int(d['forces_missing']) == 0, (name, d)
         # and each command is the one the inputs of its own stamp give (library replay;
         # another process: compared within 1e-9 relative, far below any input's change
         # between samples)
         # (the recorder stops while the last sample is in flight: its state or its command
         # may be missing at the very end; the samples the plant stepped on are all there)
-        r_stamps, r_forces = replay(rec, sc)
+        r_stamps, r_forces = replay(rec, sc, source)
         m = min(len(stamps), len(r_stamps))
         assert m >= int(round(MIN_COMPARED_S * RATE_HZ))
         assert np.array_equal(r_stamps[:m], stamps[:m])

@@ -125,7 +125,7 @@ class PlausibleEstimator:
     def __init__(self, params, velocity_cutoff_hz: float = 0.0, *,
                  max_ahead_periods: float = 100.0, jump_samples: int = 5,
                  lvdt_fault_isolation: bool = False, lvdt_isolation_window: float = 0.1,
-                 lvdt_fit_window: float = 0.2):
+                 lvdt_fit_window: float = 0.2, lvdt_filter_torque_rate: float = 0.0):
         import dataclasses
         from shoulder_kinematics.plausibility import PlausibilityChecks, StampGuard
         self.params = params
@@ -136,6 +136,7 @@ class PlausibleEstimator:
         self.estimator = StateEstimator(self.kin, velocity_cutoff_hz)
         self.guard = StampGuard(max_ahead_periods, jump_samples)
         self.monitor = None
+        self.filter = None            # the three-length filter after an exclusion
         self.verdict = None           # the LVDT monitor's verdict of the last sample
         if lvdt_fault_isolation:
             from shoulder_kinematics.lvdt_monitor import LvdtMonitor
@@ -144,6 +145,20 @@ class PlausibleEstimator:
                                        params.noise_sigmas, fit_window=lvdt_fit_window,
                                        isolation_window=lvdt_isolation_window)
             self._mid = 0.5 * (params.length_limits[0] + params.length_limits[1])
+            if not (math.isfinite(lvdt_filter_torque_rate) and lvdt_filter_torque_rate >= 0.0):
+                raise ValueError(f'lvdt_filter_torque_rate must be >= 0 and finite, got '
+                                 f'{lvdt_filter_torque_rate!r}')
+            if lvdt_filter_torque_rate > 0.0:
+                from shoulder_kinematics.dynamics import ShoulderDynamics
+                from shoulder_kinematics.three_length_filter import ThreeLengthFilter
+                self.filter = ThreeLengthFilter(
+                    ShoulderDynamics(wide, self.kin_any), params.length_noise_rms,
+                    params.force_noise_rms, lvdt_filter_torque_rate)
+
+    @property
+    def needs_forces(self) -> bool:
+        """update() needs the measured forces (the three-length filter after an exclusion)."""
+        return self.filter is not None
 
     def _check(self, fk, raw, dt, previous):
         from shoulder_kinematics.plausibility import second_difference_sigma
@@ -162,7 +177,12 @@ class PlausibleEstimator:
         m = self.monitor
         return m.actuator if m is not None and m.state == 'isolated' else None
 
-    def update(self, stamp_ns: int, lengths) -> PlatformEstimate:
+    def update(self, stamp_ns: int, lengths, forces=None) -> PlatformEstimate:
+        """forces: the four measured actuator forces [N]; required when needs_forces (they
+        are used only after an exclusion, by the three-length filter)."""
+        if self.filter is not None and forces is None:
+            raise EstimatorError('the three-length filter (lvdt_filter_torque_rate > 0) needs '
+                                 'the measured actuator forces with every sample')
         ex = self.excluded()
         if ex is None:
             self.checks.lengths(lengths)              # before the guard: cheap, no state
@@ -178,18 +198,21 @@ class PlausibleEstimator:
         if self.monitor is None:
             est = self.estimator.update(stamp, lengths, self._check)
         else:
-            est = self._update_monitored(stamp, lengths)
+            est = self._update_monitored(stamp, lengths, forces)
         lo, hi = self.workspace
         outside = not all(lo <= t <= hi for t in est.theta)
         return PlatformEstimate(est.stamp, est.theta, est.theta_dot, est.residual,
                                 outside_workspace=outside, jump=verdict == 'jump')
 
-    def _update_monitored(self, stamp: float, lengths) -> PlatformEstimate:
+    def _update_monitored(self, stamp: float, lengths, forces=None) -> PlatformEstimate:
         """The LVDT monitor in front of the estimator (shoulder_kinematics.lvdt_monitor):
         ok -> the four-length estimate (its residual within the plausibility bound);
         suspect -> still the four-length estimate, for at most the isolation window;
         isolated -> the three healthy lengths from now on; not isolated -> LvdtFaultError on
-        this and every later sample (no estimate: the hardware side goes to its safe state)."""
+        this and every later sample (no estimate: the hardware side goes to its safe state).
+        With the three-length filter, an excluded sensor's estimate is the filter's
+        (theta, theta_dot) (shoulder_kinematics.three_length_filter), the three-length FK and
+        its rates still pass the plausibility checks first."""
         from shoulder_kinematics.lvdt_monitor import ISOLATED, NOT_ISOLATED
         mon = self.monitor
         self.verdict = None                # news of this sample only
@@ -200,12 +223,31 @@ class PlausibleEstimator:
             if v.state == NOT_ISOLATED:
                 self.verdict = v
                 raise LvdtFaultError(v.message)
-            return self.estimator.update(stamp, lengths, self._check, exclude=mon.actuator)
+            prev = self.estimator._last_t
+            est = self.estimator.update(stamp, lengths, self._check, exclude=mon.actuator)
+            return self._filtered(est, lengths, forces, stamp - prev if prev is not None else 0.0,
+                                  mon.actuator)
         fk = self.kin_any.forward(lengths)
         v = mon.update(stamp, lengths, fk.theta)
         self.verdict = v
         if v.state == NOT_ISOLATED:
             raise LvdtFaultError(v.message)
         if v.state == ISOLATED:
-            return self.estimator.update(stamp, lengths, self._check, fk=fk, exclude=v.actuator)
+            before = self.estimator._vel.copy()
+            est = self.estimator.update(stamp, lengths, self._check, fk=fk, exclude=v.actuator)
+            if self.filter is not None:
+                self.filter.start(v.actuator, est.theta, before, forces)
+            return est
         return self.estimator.update(stamp, lengths, self._check, fk=fk)
+
+    def _filtered(self, est: PlatformEstimate, lengths, forces, dt: float,
+                  exclude: int) -> PlatformEstimate:
+        """The three-length filter's estimate in place of the three-length FK's."""
+        f = self.filter
+        if f is None:
+            return est
+        if not f.started or not dt > 0.0:
+            f.start(exclude, est.theta, est.theta_dot, forces)
+            return est
+        theta, theta_dot = f.update(dt, lengths, forces)
+        return PlatformEstimate(est.stamp, theta, theta_dot, est.residual)

@@ -69,11 +69,19 @@ class FkEstimatorNode(Node):
         fit_window = ri.declare(self, 'lvdt_fit_window', 0.2,
                                 'seconds of sample history the isolation judges the motion on',
                                 float_range_=(0.02, 2.0))
+        torque_rate = ri.declare(self, 'lvdt_filter_torque_rate', 10.0,
+                                 'after an LVDT exclusion: the three-length filter '
+                                 '(shoulder_kinematics.three_length_filter; predicts with the '
+                                 'model and the measured forces of actuator_states effort, '
+                                 'corrects with the three lengths), random-walk intensity of its '
+                                 'unmodelled torque [N m/sqrt(s)]; 0: the plain three-length FK',
+                                 float_range_=(0.0, 1e6))
         self.params = ri.load_description(params_file)
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
                                             jump_samples=jump, lvdt_fault_isolation=isolation,
                                             lvdt_isolation_window=iso_window,
-                                            lvdt_fit_window=fit_window)
+                                            lvdt_fit_window=fit_window,
+                                            lvdt_filter_torque_rate=torque_rate)
         self.lvdt_text = ''           # WARN: the excluded sensor; ERROR: not isolated
         self.lvdt_level = DiagnosticStatus.OK
         self.run = RunMonitor(run)
@@ -117,7 +125,10 @@ class FkEstimatorNode(Node):
         try:
             lengths = contract.ordered_values(msg.name, msg.position, contract.ACTUATOR_NAMES,
                                         'actuator_states.position')
-            est = self.estimator.update(contract.stamp_to_ns(msg.header.stamp), lengths)
+            forces = (contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
+                                              'actuator_states.effort')
+                      if self.estimator.needs_forces else None)
+            est = self.estimator.update(contract.stamp_to_ns(msg.header.stamp), lengths, forces)
         except contract.MessageError as exc:
             self.reject(str(exc), 'malformed')
             return

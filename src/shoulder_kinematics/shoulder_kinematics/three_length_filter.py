@@ -1,0 +1,118 @@
+"""Model-based filter of the orientation after an LVDT exclusion (ROS-free).
+
+Why: three lengths for three angles leave no averaging. Without actuator_2 at the
+contact_release hold pose the three-length FK has sigma_theta_z = 0.9-1.3 mrad per sample
+(four lengths: 0.5), so the sample-by-sample estimate exceeds 3 mrad by its noise alone.
+The other sensors the machine has are the four Hall-effect forces: with the rigid-body model
+(shoulder_kinematics.dynamics, seed eq. 14) they predict the motion, and the three lengths
+correct it. This is an extended Kalman filter (predict with the model and the measured
+forces, correct with the three lengths), state x = (theta, theta_dot, d):
+
+    theta_ddot = M^-1 (J^T F_meas - V - G - d)             (seed eq. 14, d in place of tau_e)
+    theta_k    = theta + dt theta_dot + dt^2/2 theta_ddot,  theta_dot_k = theta_dot + dt theta_ddot
+    d_k        = d + w_d                                   (random walk, E[w_d w_d^T] = q^2 dt I)
+    z_k        = l_use(theta_k) + v                        (E[v v^T] = sigma_l^2 I, the 3 used LVDTs)
+
+* the force noise enters as acceleration noise: the measured forces are F + n_F with
+  E[n_F n_F^T] = sigma_F^2 I (the description's `sensors.force_noise_rms`), so the
+  acceleration of one sample period carries M^-1 J^T n_F, covariance
+  sigma_F^2 M^-1 J^T J M^-1, held over the period (zero-order hold: G = [dt^2/2 I; dt I]).
+  The forces of the period are the mean of its two end samples (trapezoid).
+* d is everything the model with the measured forces does not explain, above all the
+  external torque tau_e (the estimator has no wrench sensor; d plays the momentum observer's
+  part, shoulder_kinematics.momentum_observer): q [N m / sqrt(s)] is its random-walk
+  intensity, the one tuning choice. A small q averages more but lags a torque step (the
+  position error while d catches up is about the step's acceleration over the filter's
+  bandwidth squared); a large q follows steps and passes more noise. Figures per q are in the
+  README ("LVDT faults").
+* sigma_l = `sensors.length_noise_rms`, the measurement noise of each used length.
+
+Started at an exclusion from the last estimate (theta, theta_dot) with d from the quasi-static
+balance d = J^T F - V - G and covariances of the estimate's own noise (`start`). The
+innovation's normalised square (NIS) is kept: chi^2 with 3 degrees of freedom when the model
+and the noise figures hold.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class ThreeLengthFilter:
+    """EKF on (theta, theta_dot, d) from three LVDT lengths and four measured forces."""
+
+    def __init__(self, dynamics, length_noise_rms: float, force_noise_rms: float,
+                 torque_rate: float):
+        for name, v in (('length_noise_rms', length_noise_rms),
+                        ('force_noise_rms', force_noise_rms), ('torque_rate', torque_rate)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'{name} must be positive and finite, got {v!r}')
+        self.dyn = dynamics
+        self.kin = dynamics.kinematics
+        self.r = float(length_noise_rms) ** 2
+        self.qf = float(force_noise_rms) ** 2
+        self.qd = float(torque_rate) ** 2
+        self.use: list[int] = []
+        self.x = None
+        self.p = None
+        self.last_forces = None
+        self.nis = float('nan')
+
+    @property
+    def started(self) -> bool:
+        return self.x is not None
+
+    def start(self, exclude: int, theta, theta_dot, forces, theta_sigma: float = 1e-3,
+              rate_sigma: float = 0.1):
+        """Start on the three lengths without `exclude` from the estimate (theta, theta_dot),
+        uncertain by theta_sigma [rad] and rate_sigma [rad/s] per axis; d from the
+        quasi-static balance (uncertain by the force noise's torque plus 1 N m)."""
+        th = np.asarray(theta, dtype=float)
+        thd = np.asarray(theta_dot, dtype=float)
+        f = np.asarray(forces, dtype=float)
+        m, v, g = self.dyn.model(th, thd)
+        j = self.kin.jacobian_theta(th)
+        self.use = [i for i in range(4) if i != exclude]
+        self.x = np.concatenate([th, thd, j.T @ f - v - g])
+        self.p = np.zeros((9, 9))
+        self.p[:3, :3] = np.eye(3) * theta_sigma ** 2
+        self.p[3:6, 3:6] = np.eye(3) * rate_sigma ** 2
+        self.p[6:, 6:] = self.qf * (j.T @ j) + np.eye(3)
+        self.last_forces = f
+
+    def update(self, dt: float, lengths, forces) -> tuple[np.ndarray, np.ndarray]:
+        """One sample dt [s] after the previous: the four lengths (only the three used are
+        read) and the four measured forces [N]. Returns (theta, theta_dot)."""
+        if not dt > 0.0:
+            raise ValueError(f'filter update needs dt > 0, got {dt!r}')
+        f = np.asarray(forces, dtype=float)
+        x, p = self.x, self.p
+        th, thd, d = x[:3], x[3:6], x[6:]
+        m, v, g = self.dyn.model(th, thd)
+        j = self.kin.jacobian_theta(th)
+        minv = np.linalg.inv(m)
+        acc = minv @ (j.T @ (0.5 * (f + self.last_forces)) - v - g - d)
+        h2 = 0.5 * dt * dt
+        xp = np.concatenate([th + dt * thd + h2 * acc, thd + dt * acc, d])
+        a = np.eye(9)
+        a[:3, 3:6] = dt * np.eye(3)
+        a[:3, 6:] = -h2 * minv
+        a[3:6, 6:] = -dt * minv
+        gm = np.vstack([h2 * np.eye(3), dt * np.eye(3)])
+        qa = self.qf * (minv @ j.T @ j @ minv)
+        pp = a @ p @ a.T
+        pp[:6, :6] += gm @ qa @ gm.T
+        pp[6:, 6:] += self.qd * dt * np.eye(3)
+        # correct with the three used lengths
+        jp = self.kin.jacobian_theta(xp[:3])[self.use]
+        nu = np.asarray(lengths, dtype=float)[self.use] - self.kin.lengths(xp[:3])[self.use]
+        ph = pp[:, :3] @ jp.T                                  # P H^T, H = [J_use 0 0]
+        s = jp @ ph[:3] + self.r * np.eye(3)
+        k = np.linalg.solve(s, ph.T).T
+        self.x = xp + k @ nu
+        self.p = pp - k @ ph.T
+        self.p = 0.5 * (self.p + self.p.T)
+        self.nis = float(nu @ np.linalg.solve(s, nu))
+        self.last_forces = f
+        return self.x[:3].copy(), self.x[3:6].copy()

@@ -57,14 +57,26 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   100 um at theta = 0 (n_i = 0.5) but 216 um for actuator_2 at the contact_release hold pose
   (n_2 = 0.23). Such a fault biases the four-length estimate by up to |J^+ e_i| k sigma_l /
   |n_i| (the "protection level"; several mrad on theta_z for actuator_2 there).
-* detected, not isolated, in closed loop: a drift of a held platform (lvdt_drift). Before
-  the detection the controller holds the *four-length* estimate at the reference, so it
-  turns the fault's bias into real motion: theta_true = theta_4 + s c_k ramps from the onset
-  like every wrong hypothesis theta_4 + s c_i, and no hypothesis is smoother than the
-  others (replayed from the recording: chi2 per hypothesis within their noise). Telling them
-  apart would need the dynamics: the true ramp is driven by the controller's force change
-  (about 0.1 N m on theta_z for 2 mm/s), below the Hall-sensor noise's torque (0.4 N m per
-  sample) over the 0.1 s available.
+* detected, not isolated, in closed loop: a drift of a held platform (lvdt_drift).
+  Before the detection the controller holds the *four-length* estimate at the reference, so
+  it turns the fault's bias into real motion: theta_true = theta_4 + s c_k ramps from the
+  onset like every wrong hypothesis theta_4 + s c_i, and no hypothesis is smoother than the
+  others (replayed from the recording: chi2 per hypothesis within their noise). The
+  dynamics (the measured Hall forces and the model) tell two hypotheses apart only by the
+  velocity step a wrong one has at the onset: its image c_i v (v the drift rate) needs a
+  momentum change M c_i v that the measured forces do not show, against the Hall noise's
+  torque sigma_F^2 J^T J integrated over the onset (after it every hypothesis moves at a
+  constant rate, dynamically alike). At the contact_release hold pose, for a drift of
+  actuator_3 at 2 mm/s, that impulse is ~10-11 noise sigmas (over 0.1 s) for the hypotheses
+  actuator_2 and actuator_4 (c = -100 mrad/mm on theta_z: rejected by a predict-correct
+  filter per hypothesis, test_lvdt_closed_loop.py) but 1.3 for actuator_1 (c = (4.8, 4.9,
+  -1.0) mrad/mm, mostly along the large inertia of theta_x, theta_y where the Hall noise's
+  torque is large too): actuator_1 and actuator_3 stay alike (the pairs 1/3 and 2/4 are the
+  hard pairs of this geometry). A 5 sigma decision between them needs a drift of about
+  8 mm/s or more at that pose, or force noise 4x lower; the detection time does not matter
+  (the impulse is the same however early the drift is caught). Commanded forces with a
+  force-loop model would predict the force without the Hall noise, but that trusts the
+  force loop, not a sensor; not done.
 * detected, not isolated (-> safe state): an offset step in one sensor is detected at once,
   but kinematics alone (one sample) cannot say which sensor jumped; the time history isolates
   it only when the platform's own motion over the window is that smooth. So: a drift or step

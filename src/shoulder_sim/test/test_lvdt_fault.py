@@ -9,7 +9,8 @@ monitor on. Checked from the recording:
 * the estimation error against sim/true_state per sample and axis is within 6 sigma of the
   LVDT noise propagated through the lengths in use (four before the exclusion, plus the bias
   that the frozen value puts into the four-length fit; three after it), sigma from the
-  description's length_noise_rms;
+  description's length_noise_rms; after it the three-length filter's error is below the
+  three-length FK's noise;
 * the controller kept commanding every sample (no safe state: the run completes).
 """
 from __future__ import annotations
@@ -111,11 +112,14 @@ def test_stuck_lvdt_is_isolated_named_and_survived(procs, tmp_path):
         else:
             bound = 6.0 * _sigma(kin, theta[m], [0, 2, 3], noise)
         assert np.all(np.abs(err[m]) <= bound), (t[m], err[m], bound)
-    # and the estimator did use three lengths after the exclusion: its noise is theirs
+    # after the exclusion the estimate is the three-length filter's (the node's default
+    # lvdt_filter_torque_rate; predicts with the model and the measured forces): its error is
+    # below the three-length FK's noise on every axis (its consistency with its own
+    # covariance is tested in the library, test_lvdt_closed_loop.py)
     after = t > t_named + 0.05
     expected = np.array([_sigma(kin, th, [0, 2, 3], noise) for th in theta[after]])
     ratio = np.sqrt(np.mean(err[after] ** 2, axis=0) / np.mean(expected ** 2, axis=0))
-    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+    assert np.all(ratio < 1.0), ratio
 
 
 def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs, tmp_path):

@@ -22,7 +22,10 @@ of the FK: a consistent set gives the four-length estimate as before; an inconsi
 `lvdt_isolation_window` while the monitor isolates; an isolated sensor is left out from then
 on (three-length FK started at the last estimate, rates from the three length rates, its
 reading no longer stroke-checked); a fault that cannot be isolated raises LvdtFaultError on
-that sample and every later one.
+that sample and every later one. With `lvdt_filter_torque_rate` > 0 the excluded case is
+estimated by the three-length filter (shoulder_kinematics.three_length_filter: predicts with
+the model and the measured forces, which update() then needs, corrects with the three
+lengths); the three-length FK still runs first for the plausibility checks and the branch.
 """
 from __future__ import annotations
 

@@ -128,7 +128,8 @@ class PlausibleEstimator:
     def __init__(self, params, velocity_cutoff_hz: float = 0.0, *,
                  max_ahead_periods: float = 100.0, jump_samples: int = 5,
                  lvdt_fault_isolation: bool = False, lvdt_isolation_window: float = 0.1,
-                 lvdt_fit_window: float = 0.2, lvdt_filter_torque_rate: float = 0.0):
+                 lvdt_fit_window: float = 0.2, lvdt_filter_torque_rate: float = 0.0,
+                 lvdt_filter_torque_step: float = 0.0):
         import dataclasses
         from shoulder_kinematics.plausibility import PlausibilityChecks, StampGuard
         self.params = params
@@ -156,7 +157,7 @@ class PlausibleEstimator:
                 from shoulder_kinematics.three_length_filter import ThreeLengthFilter
                 self.filter = ThreeLengthFilter(
                     ShoulderDynamics(wide, self.kin_any), params.length_noise_rms,
-                    params.force_noise_rms, lvdt_filter_torque_rate)
+                    params.force_noise_rms, lvdt_filter_torque_rate, lvdt_filter_torque_step)
 
     @property
     def needs_forces(self) -> bool:

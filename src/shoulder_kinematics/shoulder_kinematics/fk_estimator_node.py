@@ -69,19 +69,25 @@ class FkEstimatorNode(Node):
         fit_window = ri.declare(self, 'lvdt_fit_window', 0.2,
                                 'seconds of sample history the isolation judges the motion on',
                                 float_range_=(0.02, 2.0))
-        torque_rate = ri.declare(self, 'lvdt_filter_torque_rate', 10.0,
+        torque_rate = ri.declare(self, 'lvdt_filter_torque_rate', 1.0,
                                  'after an LVDT exclusion: the three-length filter '
                                  '(shoulder_kinematics.three_length_filter; predicts with the '
                                  'model and the measured forces of actuator_states effort, '
                                  'corrects with the three lengths), random-walk intensity of its '
                                  'unmodelled torque [N m/sqrt(s)]; 0: the plain three-length FK',
                                  float_range_=(0.0, 1e6))
+        torque_step = ri.declare(self, 'lvdt_filter_torque_step', 10.0,
+                                 'the three-length filter: size of an external-torque step to '
+                                 'expect [N m]; its covariance is inflated by it when the '
+                                 'innovations say a step came (chi2 test); 0: never',
+                                 float_range_=(0.0, 1e6))
         self.params = ri.load_description(params_file)
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,
                                             jump_samples=jump, lvdt_fault_isolation=isolation,
                                             lvdt_isolation_window=iso_window,
                                             lvdt_fit_window=fit_window,
-                                            lvdt_filter_torque_rate=torque_rate)
+                                            lvdt_filter_torque_rate=torque_rate,
+                                            lvdt_filter_torque_step=torque_step)
         self.lvdt_text = ''           # WARN: the excluded sensor; ERROR: not isolated
         self.lvdt_level = DiagnosticStatus.OK
         self.run = RunMonitor(run)

@@ -21,10 +21,15 @@ forces, correct with the three lengths), state x = (theta, theta_dot, d):
 * d is everything the model with the measured forces does not explain, above all the
   external torque tau_e (the estimator has no wrench sensor; d plays the momentum observer's
   part, shoulder_kinematics.momentum_observer): q [N m / sqrt(s)] is its random-walk
-  intensity, the one tuning choice. A small q averages more but lags a torque step (the
+  intensity, a tuning choice (with the step size below). A small q averages more but lags a torque step (the
   position error while d catches up is about the step's acceleration over the filter's
   bandwidth squared); a large q follows steps and passes more noise. Figures per q are in the
   README ("LVDT faults").
+* torque steps (a contact, a release) are no random walk: when the normalised innovations of
+  the last STEP_WINDOW = 2 samples sum beyond the chi2(6) quantile of STEP_FALSE_ALARM =
+  1e-6 (38.3: a model that holds exceeds it once in 10^6 windows), d's covariance is inflated by
+  `torque_step`^2 I [N^2 m^2] (the size of step to expect), so d catches up within a few
+  samples instead of over the random walk's time constant; `steps` counts these.
 * sigma_l = `sensors.length_noise_rms`, the measurement noise of each used length.
 
 Started at an exclusion from the last estimate (theta, theta_dot) with d from the quasi-static
@@ -39,11 +44,35 @@ import math
 import numpy as np
 
 
+STEP_WINDOW = 2
+STEP_FALSE_ALARM = 1e-6
+
+
+def chi2_even_quantile(dof: int, p_exceed: float) -> float:
+    """x with P(chi2(dof) > x) = p_exceed, dof even (closed-form survival function
+    exp(-x/2) sum_{j < dof/2} (x/2)^j / j!, bisection)."""
+    if dof <= 0 or dof % 2:
+        raise ValueError(f'dof must be even and positive, got {dof!r}')
+
+    def sf(x):
+        h = 0.5 * x
+        term, total = 1.0, 1.0
+        for j in range(1, dof // 2):
+            term *= h / j
+            total += term
+        return math.exp(-h) * total
+    lo, hi = 0.0, 10.0 * dof + 200.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if sf(mid) > p_exceed else (lo, mid)
+    return lo
+
+
 class ThreeLengthFilter:
     """EKF on (theta, theta_dot, d) from three LVDT lengths and four measured forces."""
 
     def __init__(self, dynamics, length_noise_rms: float, force_noise_rms: float,
-                 torque_rate: float):
+                 torque_rate: float, torque_step: float = 0.0):
         for name, v in (('length_noise_rms', length_noise_rms),
                         ('force_noise_rms', force_noise_rms), ('torque_rate', torque_rate)):
             if not (math.isfinite(v) and v > 0.0):
@@ -53,6 +82,12 @@ class ThreeLengthFilter:
         self.r = float(length_noise_rms) ** 2
         self.qf = float(force_noise_rms) ** 2
         self.qd = float(torque_rate) ** 2
+        if not (math.isfinite(torque_step) and torque_step >= 0.0):
+            raise ValueError(f'torque_step must be >= 0 and finite, got {torque_step!r}')
+        self.step_var = float(torque_step) ** 2
+        self.step_threshold = chi2_even_quantile(3 * STEP_WINDOW, STEP_FALSE_ALARM)
+        self.recent: list[float] = []
+        self.steps = 0
         self.use: list[int] = []
         self.x = None
         self.p = None
@@ -80,6 +115,7 @@ class ThreeLengthFilter:
         self.p[3:6, 3:6] = np.eye(3) * rate_sigma ** 2
         self.p[6:, 6:] = self.qf * (j.T @ j) + np.eye(3)
         self.last_forces = f
+        self.recent = []
 
     def update(self, dt: float, lengths, forces) -> tuple[np.ndarray, np.ndarray]:
         """One sample dt [s] after the previous: the four lengths (only the three used are
@@ -115,4 +151,10 @@ class ThreeLengthFilter:
         self.p = 0.5 * (self.p + self.p.T)
         self.nis = float(nu @ np.linalg.solve(s, nu))
         self.last_forces = f
+        if self.step_var > 0.0:
+            self.recent = (self.recent + [self.nis])[-STEP_WINDOW:]
+            if len(self.recent) == STEP_WINDOW and sum(self.recent) > self.step_threshold:
+                self.p[6:, 6:] += self.step_var * np.eye(3)    # a torque step: let d catch up
+                self.recent = []
+                self.steps += 1
         return self.x[:3].copy(), self.x[3:6].copy()

@@ -35,7 +35,8 @@ from shoulder_sim.scenario import load_scenario, pulses_torque
 from shoulder_sim.sensor_faults import LvdtFaultModel
 
 DT = 1e-3
-TORQUE_RATE = 10.0          # the fk_estimator node's default lvdt_filter_torque_rate
+TORQUE_RATE = 1.0           # the fk_estimator node's defaults: lvdt_filter_torque_rate
+TORQUE_STEP = 10.0          # and lvdt_filter_torque_step
 
 
 def _tree(fault: dict, duration: float, pulse=(1.6, 1.9)) -> dict:
@@ -55,7 +56,7 @@ def _tree(fault: dict, duration: float, pulse=(1.6, 1.9)) -> dict:
 
 
 def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
-                isolation_window: float = 0.1):
+                torque_step: float = TORQUE_STEP, isolation_window: float = 0.1):
     """Run the scenario; per sample dict(t, true, est, P (3x3 or None), l, F, tau_e), the
     estimator, and the LvdtFaultError that stopped the estimate (or None)."""
     path = tmp_path / 'scenario.yaml'
@@ -70,7 +71,8 @@ def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
     sim.forces = hold_force(params, sim.theta)
     est = PlausibleEstimator(params, 250.0, lvdt_fault_isolation=True,
                              lvdt_isolation_window=isolation_window,
-                             lvdt_filter_torque_rate=torque_rate)
+                             lvdt_filter_torque_rate=torque_rate,
+                             lvdt_filter_torque_step=torque_step)
     faults = LvdtFaultModel(sc.lvdt_fault)
     rows = []
     for k in range(int(round(sc.duration / DT))):
@@ -86,7 +88,8 @@ def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
         rows.append({'t': t, 'true': sim.theta.copy(), 'est': e.theta.copy(),
                      'P': f.p[:3, :3].copy() if f is not None and f.started and
                      est.excluded() is not None else None,
-                     'l': lengths, 'F': s.forces.copy(), 'tau_e': tau_e})
+                     'l': lengths, 'F': s.forces.copy(), 'tau_e': tau_e,
+                     'steps': f.steps if f is not None else 0})
         r = ctl.step(k * 1_000_000, e.theta, e.theta_dot,
                      base_from_generalized_torque(sim.theta, tau_e), s.forces)
         sim.step(r.forces, tau_e, DT)
@@ -135,6 +138,16 @@ def test_stuck_filtered_estimate_is_consistent_and_below_the_three_length_noise(
     assert np.all(rms < sigma3), (rms, sigma3)
     assert np.all(np.sqrt(np.array([np.diag(r['P']) for r in after]).mean(axis=0)) < sigma3)
     assert np.all(np.abs(e[steps]) <= 6.0 * sigma3), (np.abs(e[steps]).max(axis=0), sigma3)
+    # the filter recognised each torque step from its innovations (within 20 ms), and no
+    # step where there was none (its false alarm: 1e-6 per window)
+    count = np.array([r['steps'] for r in after])
+
+    def new_steps(a, b):
+        m = (t >= a) & (t < b)
+        return int(count[m][-1] - count[m][0]) if m.any() else 0
+    assert new_steps(1.599, 1.62) >= 1 and new_steps(1.899, 1.92) >= 1, count[-1]
+    assert new_steps(1.45, 1.599) == 0 and new_steps(1.7, 1.899) == 0
+    assert new_steps(2.0, 2.2) == 0
 
 
 def test_drift_in_closed_loop_the_dynamics_split_the_hypotheses_in_two_pairs(tmp_path):

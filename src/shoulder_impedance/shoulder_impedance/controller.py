@@ -13,6 +13,10 @@ sample stamped `stamp_ns` (integer nanoseconds; t = stamp in seconds):
    the sample (ForceLagCompensation; not applied on the first sample, dt = 0, nor when the
    measured forces are missing);
 5. the eq. 21 residual (ResidualMonitor).
+Optionally (robust_term 'momentum_dob', shoulder_impedance.robust) a disturbance observer on
+the generalized momentum estimates the nominal model's error from this sample's motion and
+measured forces, minus the measured tau_e, and adds it to eq. 19 (19'); a sample without
+measured forces keeps the previous estimate (counted robust_held).
 It returns the forces to command, e, the residual and flags (saturated, torque_missing,
 forces_missing, holding), and keeps counts of them.
 
@@ -221,6 +225,7 @@ class StepResult:
     edge_zone: str = 'inside'     # WorkspaceEdge.zone: 'inside' | 'margin' | 'outside'
     edge_axes: tuple = ()         # the axes in the margin or outside
     reference_limited: bool = False   # the desired orientation was clipped to the workspace
+    disturbance: np.ndarray | None = None   # the robust term's delta_hat added to eq. 19 [N m]
 
 
 class _Hold:
@@ -248,10 +253,14 @@ class ImpedanceController:
                   'references_accepted', 'references_refused', 'gain_changes')
 
     def __init__(self, params, target: TargetImpedance, *, force_lag_compensation: bool = True,
-                 residual_filter_hz: float = 20.0, reference_margin: float = 0.8):
+                 residual_filter_hz: float = 20.0, reference_margin: float = 0.8,
+                 robust_term: str = 'none', robust_gain_hz: float = 50.0,
+                 robust_limit: float = 50.0):
         """params: the robot description (shoulder_description.load_parameters);
         reference_margin: the fraction of the force limits a reference may need
-        (shoulder_impedance.feasibility)."""
+        (shoulder_impedance.feasibility); robust_term: 'none' (the paper's law) or
+        'momentum_dob' (shoulder_impedance.robust, observer bandwidth robust_gain_hz [Hz],
+        |delta_hat| clipped at robust_limit [N m] per axis)."""
         self.params = params
         self.target = target
         self.dynamics = ShoulderDynamics(params)
@@ -261,6 +270,17 @@ class ImpedanceController:
         self.lag = ForceLagCompensation(params.force_time_constant, params.force_limits)
         self.residual = ResidualMonitor(target, residual_filter_hz)
         self.residual_filter_hz = float(residual_filter_hz)
+        from shoulder_impedance.robust import ROBUST_TERMS, MomentumDisturbanceObserver
+        if robust_term not in ROBUST_TERMS:
+            raise GainError(f'robust_term must be one of {", ".join(ROBUST_TERMS)}, got '
+                            f'{robust_term!r}')
+        self.robust_term = robust_term
+        self.robust = (MomentumDisturbanceObserver(self.dynamics,
+                                                   2.0 * math.pi * float(robust_gain_hz),
+                                                   limit=robust_limit)
+                       if robust_term == 'momentum_dob' else None)
+        self.robust_counts = {'robust_held': 0, 'robust_clipped': 0}
+        self._robust_t: float | None = None
         self.feasibility = ReferenceFeasibility(self.dynamics, params.force_limits,
                                                 margin=reference_margin)
         self.edge: WorkspaceEdge | None = None
@@ -429,6 +449,22 @@ class ImpedanceController:
         self._source = None
         self._pending_reference = None
         self.residual = ResidualMonitor(self.law.target, self.residual_filter_hz)
+        if self.robust is not None:
+            self.robust.reset()
+            self._robust_t = None
+
+    def _robust_update(self, t: float, theta, theta_dot, measured_forces, tau_e):
+        """delta_hat of this sample (None without a robust term)."""
+        if self.robust is None:
+            return None
+        if measured_forces is None:
+            self.robust_counts['robust_held'] += 1
+            return self.robust.estimate.copy()
+        dt = t - self._robust_t if self._robust_t is not None else 0.0
+        d = self.robust.update(dt, theta, theta_dot, measured_forces, tau_e)
+        self._robust_t = t
+        self.robust_counts['robust_clipped'] += self.robust.clipped
+        return d
 
     # ------------------------------------------------------------------ the control step
     def step(self, stamp_ns: int, theta, theta_dot, tau_base, measured_forces, *,
@@ -472,8 +508,9 @@ class ImpedanceController:
             limited = bool(clipped.any())
             compliance = self.edge.compliance(theta)
             zone, axes = self.edge.zone(theta)
+        disturbance = self._robust_update(t, theta, theta_dot, measured_forces, tau_e)
         out = self.law.compute(theta, theta_dot, th_d, th_d_dot, th_d_ddot, tau_e,
-                               compliance)                       # eqs. 18-20
+                               compliance, disturbance)          # eqs. 18-20 (19')
         forces, saturated = out.forces, out.saturated
         dt = t - self._last_t if self._last_t is not None else 0.0
         forces_missing = False
@@ -499,7 +536,8 @@ class ImpedanceController:
                           saturated=bool(saturated), torque_missing=bool(torque_missing),
                           forces_missing=forces_missing, holding=holding,
                           lag_compensated=compensated, inputs=inputs, edge_zone=zone,
-                          edge_axes=tuple(axes), reference_limited=limited)
+                          edge_axes=tuple(axes), reference_limited=limited,
+                          disturbance=disturbance)
 
 
 def required_inputs(*, torque: bool = True, forces: bool = True) -> frozenset:

@@ -100,6 +100,19 @@ class ImpedanceControllerNode(Node):
         lag_on = d(self, 'force_lag_compensation', True,
                    'pre-compensate the first-order force loop with the measured forces '
                    '(then actuator_states of each sample is a required input); read-only')
+        robust_term = d(self, 'robust_term', 'none',
+                        'robust term added to eq. 19 (shoulder_impedance.robust): none (the '
+                        "paper's law) | momentum_dob (a disturbance observer on the generalized "
+                        'momentum estimates the nominal model\'s error from the motion, the '
+                        'measured forces and the measured external torque, which it does not '
+                        'learn; then actuator_states of each sample is a required input)',
+                        additional='one of: none, momentum_dob')
+        robust_gain = d(self, 'robust_gain_hz', 50.0,
+                        'bandwidth of the robust term\'s momentum observer K_O / (2 pi) [Hz]',
+                        float_range_=(1.0, 200.0))
+        robust_limit = d(self, 'robust_limit', 50.0,
+                         'largest |model error estimate| added to eq. 19, per axis [N m]',
+                         float_range_=(0.1, 1000.0))
         live['residual_filter_hz'] = d(
             self, 'residual_filter_hz', 20.0,
             'cutoff of the critically damped low-pass applied to e and tau_e before the eq. 21 '
@@ -150,9 +163,13 @@ class ImpedanceControllerNode(Node):
             self.get_logger().warn(f'{", ".join(ignored)} given but not used: the gain matrices '
                                    f'are given (see stiffness_matrix, inertia_matrix)')
         self.input_timeout = self.settings.values['input_timeout']
-        self.controller = ctl.ImpedanceController(
-            self.params, target, force_lag_compensation=lag_on,
-            residual_filter_hz=self.settings.values['residual_filter_hz'])
+        try:
+            self.controller = ctl.ImpedanceController(
+                self.params, target, force_lag_compensation=lag_on,
+                residual_filter_hz=self.settings.values['residual_filter_hz'],
+                robust_term=robust_term, robust_gain_hz=robust_gain, robust_limit=robust_limit)
+        except (GainError, ValueError) as exc:
+            raise ri.fatal(self, f'robust term: {exc}')
         try:
             self.controller.edge = WorkspaceEdge(self.params.angle_limits, margin)
         except ValueError as exc:
@@ -166,7 +183,8 @@ class ImpedanceControllerNode(Node):
         self.run_error = ''
         self.edge_error = ''
         self.edge_zone = 'inside'
-        self.required = ctl.required_inputs(torque=True, forces=lag_on)
+        self.required = ctl.required_inputs(torque=True,
+                                            forces=lag_on or robust_term != 'none')
         self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
         self.gains = ctl.gains_json(target)
         self._proposal = None
@@ -197,7 +215,9 @@ class ImpedanceControllerNode(Node):
         self.poll_timer = self.create_timer(self._poll_period(), self.on_poll, clock=steady)
         self.get_logger().info(
             f'impedance_controller: {self._gains_text(target)}, force-lag compensation '
-            f'{"on" if lag_on else "off"}; inputs matched by stamp: {sorted(self.required)}, '
+            f'{"on" if lag_on else "off"}, robust term {robust_term}'
+            + (f' ({robust_gain:g} Hz, limit {robust_limit:g} N m)' if robust_term != 'none'
+               else '') + f'; inputs matched by stamp: {sorted(self.required)}, '
             f'input_timeout {self.input_timeout:g} s; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
 
@@ -436,6 +456,8 @@ class ImpedanceControllerNode(Node):
                        'required_inputs': ','.join(sorted(self.required)),
                        'input_timeout': self.input_timeout,
                        'force_lag_compensation': self.controller.lag_compensation,
+                       'robust_term': self.controller.robust_term,
+                       **self.controller.robust_counts,
                        'last_error': self.last_error})
         values.update(self.gains)
         values.update({'gains_ramping': self.controller._ramp is not None,

@@ -8,6 +8,8 @@ Control law (eqs. 19-20), M, V, G the model of eq. 14:
 Substituted into eq. 14 this gives the closed loop (eq. 21)
     M_D e_ddot + B_D e_dot + K_D e = tau_e,
 whose residual M_D e_ddot + B_D e_dot + K_D e - tau_e is the paper's "impedance variation".
+With a robust term (shoulder_impedance.robust) eq. 19 gets the estimated model error added,
+tau = u + V + G + tau_e + delta_hat (19'); `disturbance` below, None: the paper's law.
 
 All torques are generalized (conjugate to theta_dot, see shoulder_kinematics.rotation);
 tau_e has the sign of eq. 14 (a positive tau_e drives theta negative).
@@ -50,7 +52,7 @@ class ImpedanceLaw:
             dynamics.kinematics, dynamics.params.force_limits)
 
     def torque(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
-               compliance=None):
+               compliance=None, disturbance=None):
         """(tau, e, e_dot) from eqs. 18-20. compliance: per-axis factor c_i on eq. 20's
         -tau_e term (None: 1, the paper's law; shoulder_impedance.input_checks.WorkspaceEdge
         lowers it near the workspace edge)."""
@@ -66,12 +68,14 @@ class ImpedanceLaw:
                                   - (tau_e if compliance is None
                                      else np.asarray(compliance, float) * tau_e)))  # eq. 20
         tau = u + v + g + tau_e                                              # eq. 19
+        if disturbance is not None:
+            tau = tau + np.asarray(disturbance, float)                       # eq. 19'
         return tau, e, e_dot
 
     def compute(self, theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
-                compliance=None) -> ControlOutput:
+                compliance=None, disturbance=None) -> ControlOutput:
         tau, e, e_dot = self.torque(theta, theta_dot, theta_d, theta_d_dot, theta_d_ddot, tau_e,
-                                    compliance)
+                                    compliance, disturbance)
         dist: Distribution = self.distribution.distribute(theta, tau)
         return ControlOutput(tau=tau, forces=dist.forces, saturated=dist.saturated,
                              error=e, error_rate=e_dot)

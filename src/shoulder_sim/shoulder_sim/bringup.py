@@ -222,6 +222,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'torque_pulse_torque': [x for p in pulses for x in p.torque] or [0.0],
         'torque_pulse_rise_time': [p.rise_time for p in pulses] or [0.0],
     }
+    plant.update(plant_physics_parameters(scenario))       # plant.mismatch, plant.wall
     controller = {
         **({'input_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),
         'control_rate_hz': float(args.rate),      # the gain bounds depend on the sample time
@@ -229,6 +230,10 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'damping_ratio': float(scenario.damping_ratio),
         'desired_inertia': [float(x) for x in scenario.desired_inertia],
     }
+    if getattr(scenario, 'robust_term', 'none') != 'none':          # controller.robust_term
+        controller['robust_term'] = scenario.robust_term
+        if scenario.robust_gain_hz is not None:
+            controller['robust_gain_hz'] = float(scenario.robust_gain_hz)
     common = {'use_sim_time': use_sim_time}
     params = {
         node_name('plant', args.namespace): {'ros__parameters': plant},
@@ -240,6 +245,22 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
                 os.path.join(args.output_dir, 'recording.mcap'))}},
     }
     return params
+
+
+def plant_physics_parameters(scenario) -> dict:
+    """The plant node's parameters of the scenario's plant.mismatch and plant.wall."""
+    out = {}
+    m = getattr(scenario, 'mismatch', None)
+    if m is not None:
+        out.update({'mass_scale': float(m.mass_scale), 'inertia_scale': float(m.inertia_scale),
+                    'com_offset': [float(x) for x in m.com_offset],
+                    'viscous_friction': [float(x) for x in m.viscous_friction]})
+    w = getattr(scenario, 'wall', None)
+    if w is not None:
+        out.update({'wall_axis': w.axis_name, 'wall_angle': float(w.angle),
+                    'wall_stiffness': float(w.stiffness), 'wall_damping': float(w.damping),
+                    'wall_side': int(w.side)})
+    return out
 
 
 def scenario_descriptions() -> list[tuple[str, str]]:

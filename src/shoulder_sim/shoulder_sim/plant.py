@@ -46,11 +46,19 @@ class PlantSimulator:
     def __init__(self, params: ShoulderParameters, *, substeps: int = 2,
                  actuator_dynamics: bool = True, noise: bool = False, seed: int = 0,
                  end_stop_stiffness: float = 2.0e6, end_stop_damping: float = 2.0e3,
-                 theta0=(0.0, 0.0, 0.0)):
+                 theta0=(0.0, 0.0, 0.0), physical: ShoulderParameters | None = None,
+                 wall=None):
+        """physical: the plant's own physical parameters (mass, centre of mass, inertia,
+        friction: shoulder_sim.mismatch.deviated_parameters); None: the description `params`
+        (an exact model). wall: a shoulder_sim.wall.VirtualWall acting as environment, or None.
+        """
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
         self.params = params
-        self.dynamics = ShoulderDynamics(params)
+        self.physical = physical if physical is not None else params
+        self.dynamics = ShoulderDynamics(self.physical)     # the plant's physics (eq. 14)
+        self.friction = np.asarray(getattr(self.physical, 'viscous_friction', (0.0,) * 3), float)
+        self.wall = wall
         self.kin = self.dynamics.kinematics
         self.substeps = int(substeps)
         self.tau_f = params.force_time_constant if actuator_dynamics else 0.0
@@ -122,12 +130,29 @@ class PlantSimulator:
                     stop = True
         tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
         m, v, g = self.dynamics.model(theta, theta_dot)
-        theta_ddot = solve_spd3(m, tau - v - g - tau_e)   # seed eq. 14
+        theta_ddot = solve_spd3(m, tau - v - g - tau_e
+                                - self.environment_torque(theta, theta_dot))   # seed eq. 14
         if self.holding or self.tau_f <= 0.0:
             f_dot = np.zeros(4)
         else:
             f_dot = (f_cmd - forces) / self.tau_f
         return theta_dot, theta_ddot, f_dot, stop
+
+    def environment_torque(self, theta, theta_dot) -> np.ndarray:
+        """The torque of the plant's own environment, in the tau_e convention of eq. 14
+        (what the platform exerts on it): the virtual wall's contact torque plus the viscous
+        friction b theta_dot [N m], generalized."""
+        out = self.friction * theta_dot
+        if self.wall is not None:
+            out = out + self.wall.torque(theta, theta_dot)
+        return out
+
+    def contact_torque(self) -> np.ndarray:
+        """The wall's contact torque at the current state (what a torque sensor between
+        the platform and the wall measures), generalized, tau_e convention [N m]."""
+        if self.wall is None:
+            return np.zeros(3)
+        return self.wall.torque(self.theta, self.theta_dot)
 
     def step(self, force_command, tau_e, dt: float) -> None:
         """Advance by dt [s] holding force_command [N] and generalized tau_e [N m].

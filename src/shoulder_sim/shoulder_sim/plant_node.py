@@ -58,6 +58,7 @@ class PlantNode(HardwareInterface):
         p_end = d(self, 'torque_pulse_end', [0.0], 'external torque pulse ends [s]')
         p_tau = d(self, 'torque_pulse_torque', [0.0], '3 generalized torques [N m] per pulse')
         p_rise = d(self, 'torque_pulse_rise_time', [0.0], 'rise/fall time per pulse [s]')
+        self._declare_physics()
         if self.mode not in ('lockstep', 'realtime'):
             raise ri.fatal(self, f'mode must be lockstep or realtime, got {self.mode!r}')
         if len(self.theta0) != 3:
@@ -82,6 +83,52 @@ class PlantNode(HardwareInterface):
             f'{"waiting for a command publisher" if self.autostart else "waiting for sim/start"}')
         self.start()
 
+    def _declare_physics(self):
+        """The plant's own physics (model mismatch, shoulder_sim.mismatch) and its virtual
+        wall (shoulder_sim.wall); the controller keeps the nominal description."""
+        from shoulder_sim.mismatch import MismatchError, ModelMismatch
+        from shoulder_sim.wall import VirtualWall
+        d = ri.declare
+        ms = d(self, 'mass_scale', 1.0, "plant's mass / the description's (model mismatch)",
+               float_range_=(0.5, 2.0))
+        ins = d(self, 'inertia_scale', 1.0, "plant's inertia about the centre of mass / the "
+                "description's", float_range_=(0.5, 2.0))
+        com = d(self, 'com_offset', [0.0, 0.0, 0.0], "plant's centre of mass minus the "
+                "description's, body frame [m], each within +-0.1")
+        fric = d(self, 'viscous_friction', [0.0, 0.0, 0.0], 'viscous generalized friction '
+                 'per axis [N m s/rad], each in [0, 100]; the nominal model has none')
+        w_axis = d(self, 'wall_axis', '', 'virtual wall axis: theta_x | theta_y | theta_z; '
+                   'empty: no wall', additional='one of: "", theta_x, theta_y, theta_z')
+        w_angle = d(self, 'wall_angle', 0.0, 'virtual wall position on its axis [rad]',
+                    float_range_=(-1.0, 1.0))
+        w_k = d(self, 'wall_stiffness', 5000.0, 'virtual wall stiffness K_w [N m/rad]',
+                float_range_=(1.0, 1e6))
+        w_b = d(self, 'wall_damping', 0.0, 'virtual wall damping B_w [N m s/rad]',
+                float_range_=(0.0, 1e4))
+        w_side = d(self, 'wall_side', 1, 'virtual wall side: 1, beyond wall_angle in the '
+                   'positive direction; -1, in the negative', int_range_=(-1, 1))
+        try:
+            self.mismatch = ModelMismatch(float(ms), float(ins),
+                                          tuple(float(x) for x in com),
+                                          tuple(float(x) for x in fric))
+        except (MismatchError, TypeError) as exc:
+            raise ri.fatal(self, f'model mismatch parameters: {exc}') from exc
+        self.wall = None
+        if w_axis:
+            from shoulder_kinematics.rotation import AXES
+            if w_axis not in AXES:
+                raise ri.fatal(self, f'wall_axis must be one of {AXES} or empty, got {w_axis!r}')
+            try:
+                self.wall = VirtualWall(AXES.index(w_axis), float(w_angle), float(w_k),
+                                        float(w_b), int(w_side))
+            except ValueError as exc:
+                raise ri.fatal(self, f'virtual wall parameters: {exc}') from exc
+        self.get_logger().info(
+            f'plant physics: model mismatch {self.mismatch.describe()}; '
+            + (f'virtual wall on {self.wall.axis_name} at {self.wall.angle:g} rad (side '
+               f'{self.wall.side:+d}), K_w {self.wall.stiffness:g} N m/rad, B_w '
+               f'{self.wall.damping:g} N m s/rad' if self.wall else 'no virtual wall'))
+
     def _pulses(self, start, end, tau, rise):
         if list(tau) == [0.0] and list(start) == [0.0]:
             return []
@@ -101,10 +148,12 @@ class PlantNode(HardwareInterface):
 
     # ------------------------------------------------------------------ hardware
     def configure_hardware(self):
+        from shoulder_sim.mismatch import deviated_parameters
+        physical = deviated_parameters(self.params, self.mismatch)
         self.sim = PlantSimulator(self.params, substeps=self.substeps,
                                   actuator_dynamics=self.act, noise=self.noise, seed=self.seed,
-                                  theta0=self.theta0)
-        self.sim.forces = hold_force(self.params, self.theta0)
+                                  theta0=self.theta0, physical=physical, wall=self.wall)
+        self.sim.forces = hold_force(physical, self.theta0)
         self.k = 0
         self.finished = False
 
@@ -118,7 +167,9 @@ class PlantNode(HardwareInterface):
         s = self.sim.sense()
         return HardwareSample(stamp_ns=self.k * self.period_ns, lengths=s.lengths,
                               forces=s.forces,
-                              torque=base_from_generalized_torque(self.sim.theta, self.tau_gen))
+                              # the measured external torque: the pulses and the wall's contact
+                              torque=base_from_generalized_torque(
+                                  self.sim.theta, self.tau_gen + self.sim.contact_torque()))
 
     def write(self, forces):
         self._advance(lambda: self.sim.step(forces, self.tau_gen, self.dt))

@@ -33,7 +33,8 @@ from shoulder_sim.report_merit import (AXES, CONTROLLER_STATUS_SUFFIX, REQUIRED_
 
 # The topics the report decodes (relative names match under any namespace).
 TOPICS_READ = (contract.PLATFORM_STATE, contract.TRUE_STATE, contract.IMPEDANCE_ERROR,
-               contract.IMPEDANCE_RESIDUAL, contract.EXTERNAL_TORQUE, contract.DIAGNOSTICS)
+               contract.IMPEDANCE_RESIDUAL, contract.EXTERNAL_TORQUE, contract.DIAGNOSTICS,
+               contract.ACTUATOR_STATES, contract.ACTUATOR_COMMANDS)   # actuators: report_wall
 
 
 def load_inputs(directory: str, scenario_path: str | None = None):
@@ -143,6 +144,7 @@ def run_report(directory: str, scenario_path: str | None = None) -> dict:
     arrays, scenario, recording = load_inputs(directory, scenario_path)
     target = target_in_force(diagnostic_statuses(recording, CONTROLLER_STATUS_SUFFIX), scenario)
     analysis = analyse(arrays, scenario, target)
+    add_actuator_and_wall(analysis, arrays, scenario, target)
     fig_dir = os.path.join(directory, 'figures')
     paths = make_figures(arrays, scenario, analysis, fig_dir)
     analysis.pop('_fits', None)
@@ -161,6 +163,43 @@ def run_report(directory: str, scenario_path: str | None = None) -> dict:
         json.dump(summary, f, indent=2, allow_nan=False, default=_json_default)
         f.write('\n')
     return summary
+
+
+def add_actuator_and_wall(analysis: dict, arrays: dict, scenario, target) -> None:
+    """summary['actuators'] (peak force, saturated commands) and, for a scenario with a
+    virtual wall, summary['wall'] and its checks (shoulder_sim.report_wall)."""
+    from shoulder_description import load_parameters
+    from shoulder_sim.report_wall import actuator_figures, wall_checks
+    limits = load_parameters().force_limits
+    analysis['actuators'] = actuator_figures(arrays, limits)
+    if getattr(scenario, 'wall', None) is not None:
+        try:
+            analysis['wall'] = wall_checks(arrays, scenario, target, analysis['tolerances'],
+                                           limits, analysis['checks'], analysis['notes'])
+        except ValueError as exc:
+            raise InputError(str(exc)) from exc
+        first = analysis['wall'].get('first_contact_s')
+        if first is not None:
+            _free_motion_before(analysis, arrays, first)
+        analysis['all_passed'] = bool(analysis['checks']) and all(
+            c['passed'] for c in analysis['checks'])
+
+
+def _free_motion_before(analysis: dict, arrays: dict, t_end: float) -> None:
+    """A wall run's free motion ends at the first contact: the free-motion checks again over
+    the samples before it (the wall's contact deflects e by design)."""
+    err = arrays['impedance_error']
+    free = err['t'] < t_end
+    analysis['windows']['free_motion'] = [float(err['t'][0]), float(t_end)]
+    for c in analysis['checks']:
+        if c['quantity'] != 'free_motion_max_abs_error' or not np.any(free):
+            continue
+        i = AXES.index(c['axis'])
+        mx = float(np.max(np.abs(err['vector'][free, i])))
+        c.update(value=mx, abs_error=mx, passed=bool(mx <= c['limit']))
+        fm = analysis['axes'][c['axis']]['free_motion']
+        fm.update(max_abs_error_rad=mx, passed=c['passed'], until_s=float(t_end),
+                  rms_error_rad=float(np.sqrt(np.mean(err['vector'][free, i] ** 2))))
 
 
 def _json_default(o):

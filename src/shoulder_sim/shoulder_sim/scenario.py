@@ -63,6 +63,10 @@ class Scenario:
     noise_enabled: bool
     noise_seed: int
     source_file: str = ''
+    mismatch: Any = None              # plant.mismatch: shoulder_sim.mismatch.ModelMismatch
+    wall: Any = None                  # plant.wall: shoulder_sim.wall.VirtualWall
+    robust_term: str = 'none'         # controller.robust_term (shoulder_impedance.robust)
+    robust_gain_hz: float | None = None   # controller.robust_gain_hz (None: the node's default)
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def external_torque(self, t: float) -> tuple[float, float, float]:
@@ -83,7 +87,7 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
-        'impedance', 'sensor_noise'}
+        'impedance', 'sensor_noise', 'plant', 'controller'}
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -116,6 +120,67 @@ def _mapping(key: str, v: Any, allowed: set[str], required: set[str]) -> Mapping
         if k not in v:
             raise ScenarioError(f'{key + "." if key else ""}{k}: missing')
     return v
+
+
+# ---- the optional `plant:` mapping: one validation function per sub-key
+_PLANT_KEYS = {'mismatch', 'wall'}
+
+
+def _plant_mismatch(v: Any):
+    """plant.mismatch: the plant's physics deviated from the description (shoulder_sim.mismatch)."""
+    from shoulder_sim.mismatch import MismatchError, ModelMismatch
+    m = _mapping('plant.mismatch', v, {'mass_scale', 'inertia_scale', 'com_offset',
+                                       'viscous_friction'}, set())
+    kw = {}
+    for k in ('mass_scale', 'inertia_scale'):
+        if k in m:
+            kw[k] = _num(f'plant.mismatch.{k}', m[k], positive=True)
+    if 'com_offset' in m:
+        kw['com_offset'] = _vec3('plant.mismatch.com_offset', m['com_offset'])
+    if 'viscous_friction' in m:
+        kw['viscous_friction'] = _vec3('plant.mismatch.viscous_friction',
+                                       m['viscous_friction'], nonneg=True)
+    try:
+        return ModelMismatch(**kw)
+    except MismatchError as exc:
+        raise ScenarioError(f'plant.mismatch.{exc}') from exc
+
+
+def _plant_wall(v: Any, angle_limits=None):
+    """plant.wall: a stiff virtual wall on one axis (shoulder_sim.wall)."""
+    from shoulder_sim.wall import VirtualWall
+    w = _mapping('plant.wall', v, {'axis', 'angle', 'stiffness', 'damping', 'side'},
+                 {'axis', 'angle', 'stiffness', 'damping'})
+    if w['axis'] not in AXES:
+        raise ScenarioError(f'plant.wall.axis: expected one of {", ".join(AXES)}, '
+                            f'got {w["axis"]!r}')
+    angle = _num('plant.wall.angle', w['angle'])
+    if angle_limits is not None and not angle_limits[0] < angle < angle_limits[1]:
+        raise ScenarioError(f'plant.wall.angle: {angle} rad is outside the workspace '
+                            f'[{angle_limits[0]:.4f}, {angle_limits[1]:.4f}] rad')
+    side = w.get('side', 1)
+    if side not in (1, -1) or isinstance(side, bool):
+        raise ScenarioError(f'plant.wall.side: expected 1 or -1, got {side!r}')
+    return VirtualWall(axis=AXES.index(w['axis']), angle=angle,
+                       stiffness=_num('plant.wall.stiffness', w['stiffness'], positive=True),
+                       damping=_num('plant.wall.damping', w['damping'], nonneg=True),
+                       side=int(side))
+
+
+def _controller_section(v: Any) -> tuple[str, float | None]:
+    """controller: the controller's robust term (shoulder_impedance.robust)."""
+    from shoulder_impedance.robust import ROBUST_TERMS
+    c = _mapping('controller', v, {'robust_term', 'robust_gain_hz'}, set())
+    term = c.get('robust_term', 'none')
+    if term not in ROBUST_TERMS:
+        raise ScenarioError(f'controller.robust_term: expected one of {", ".join(ROBUST_TERMS)}, '
+                            f'got {term!r}')
+    gain = None
+    if 'robust_gain_hz' in c:
+        gain = _num('controller.robust_gain_hz', c['robust_gain_hz'], positive=True)
+        if gain > 200.0:
+            raise ScenarioError(f'controller.robust_gain_hz: {gain} Hz is above 200 Hz')
+    return term, gain
 
 
 def scenario_from_dict(tree: Any, source_file: str = '<dict>',
@@ -186,13 +251,19 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     seed = noise.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f'sensor_noise.seed: expected a non-negative integer, got {seed!r}')
+    plant = _mapping('plant', top.get('plant', {}), _PLANT_KEYS, set())
+    mismatch = _plant_mismatch(plant['mismatch']) if 'mismatch' in plant else None
+    wall = _plant_wall(plant['wall'], angle_limits) if 'wall' in plant else None
+    robust_term, robust_gain = _controller_section(top.get('controller', {}))
     desc = top.get('description', '')
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
-                    noise_seed=seed, source_file=source_file, raw=dict(top))
+                    noise_seed=seed, source_file=source_file, raw=dict(top),
+                    mismatch=mismatch, wall=wall, robust_term=robust_term,
+                    robust_gain_hz=robust_gain)
 
 
 def scenario_directory() -> str:

@@ -44,6 +44,7 @@ setup(
         'console_scripts': [
             'plant = shoulder_sim.plant_node:main',
             'bringup = shoulder_sim.bringup:main',
+            'compare = shoulder_sim.compare:main',
             'driver_template = shoulder_sim.driver_template:main',
             'report = shoulder_sim.report:main',
             'recorder = shoulder_sim.recorder_node:main',

@@ -1,6 +1,6 @@
 """compare: the impedance fidelity across actuator models, model mismatch and a stiff wall.
 
-    ros2 run shoulder_sim compare [--output-dir DIR] [--only NAME,...] [--list]
+    ros2 run shoulder_sim compare [--output-dir DIR] [--only NAME,...] [--reuse] [--list]
 
 Runs the variants below one after another (each `bringup --mode lockstep`, the node graph as
 separate processes, with its report), then writes DIR/compare.md (a markdown table),
@@ -186,6 +186,9 @@ def main(argv=None) -> int:
     ap.add_argument('--only', default='', help='comma-separated variant names (default: all)')
     ap.add_argument('--list', action='store_true', help='print the variants and exit')
     ap.add_argument('--timeout', type=float, default=1200.0, help='wall seconds per run')
+    ap.add_argument('--reuse', action='store_true',
+                    help='a variant whose DIR/<variant>/summary.json exists is not run again '
+                         '(its row is read from it)')
     a = ap.parse_args(argv)
     if a.list:
         for name, base, change in VARIANTS:
@@ -206,13 +209,19 @@ def main(argv=None) -> int:
             tree = variant_tree(name, base, change)
             scenario_from_dict(tree)
         except ScenarioError as exc:
+            why = (f'{base} is not installed' if 'no installed scenario' in str(exc)
+                   else str(exc))
             print(f'compare: {name}: skipped: {exc}', flush=True)
-            rows.append({'variant': name, 'scenario': base, 'skipped': f'skipped: {exc}'})
+            rows.append({'variant': name, 'scenario': base, 'skipped': f'skipped: {why}'})
             continue
         path = os.path.join(out, 'scenarios', f'{name}.yaml')
         with open(path, 'w', encoding='utf-8') as f:
             yaml.safe_dump(tree, f, sort_keys=False)
         run_dir = os.path.join(out, name)
+        if a.reuse and os.path.isfile(os.path.join(run_dir, 'summary.json')):
+            print(f'compare: {name}: reusing {run_dir}', flush=True)
+            rows.append(row_from_run(name, base, run_dir))
+            continue
         cmd = [executable('shoulder_sim', 'bringup'), '--scenario', path, '--mode', 'lockstep',
                '--output-dir', run_dir]
         print(f'compare: {name}: {" ".join(cmd)}', flush=True)

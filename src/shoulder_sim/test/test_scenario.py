@@ -433,3 +433,107 @@ def test_file_with_a_bad_value_names_the_key(tmp_path):
     empty.write_text('', encoding='utf-8')
     with pytest.raises(ScenarioError, match='expected a mapping'):
         load_scenario(str(empty))
+
+
+# ---------------------------------------------------------------------------- plant: and controller:
+def test_mismatch_scenario_file(angle_limits):
+    from shoulder_sim.mismatch import ModelMismatch
+    sc = load_scenario(_path('contact_release_mismatch'), angle_limits=angle_limits)
+    assert sc.mismatch == ModelMismatch(1.2, 1.2, (0.02, 0.0, 0.0))
+    assert sc.robust_term == 'momentum_dob' and sc.wall is None
+    base = load_scenario(_path('contact_release'))
+    # the same experiment as contact_release otherwise
+    assert (sc.waypoints, sc.pulses, sc.noise_enabled, sc.noise_seed) == \
+        (base.waypoints, base.pulses, base.noise_enabled, base.noise_seed)
+
+
+def test_stiff_wall_scenario_file(angle_limits):
+    from shoulder_sim.wall import contact_damping_ratio
+    sc = load_scenario(_path('stiff_wall'), angle_limits=angle_limits)
+    w = sc.wall
+    assert (w.axis, w.angle, w.side, w.stiffness) == (0, 0.1, 1, 5000.0)
+    # the reference drives theta_x beyond the wall, holds, and withdraws
+    xs = [wp.position[0] for wp in sc.waypoints]
+    assert max(xs) > w.angle and xs[-1] < w.angle and xs[1] == xs[2]
+    # its damping gives the contact damping ratio 0.7 that the file states
+    m_d = sc.desired_inertia[0]
+    w_n = 2 * math.pi * sc.natural_frequency_hz
+    k_d, b_d = m_d * w_n ** 2, 2 * sc.damping_ratio * m_d * w_n
+    assert contact_damping_ratio(m_d, b_d, k_d, w.stiffness, w.damping) == \
+        pytest.approx(0.7, abs=0.005)
+    assert sc.mismatch is None and sc.robust_term == 'none'
+
+
+def test_plant_and_controller_default_to_the_paper():
+    sc = scenario_from_dict(_tree('contact_release'))
+    assert sc.mismatch is None and sc.wall is None and sc.robust_term == 'none'
+    assert sc.robust_gain_hz is None
+
+
+PLANT_BAD = [
+    (['plant'], 5, 'plant:'),
+    (['plant', 'foo'], 1, 'plant.foo: unknown key'),
+    (['plant', 'mismatch'], [1.2], 'plant.mismatch:'),
+    (['plant', 'mismatch', 'mass'], 1.2, 'plant.mismatch.mass: unknown key'),
+    (['plant', 'mismatch', 'mass_scale'], 0.0, 'plant.mismatch.mass_scale:'),
+    (['plant', 'mismatch', 'mass_scale'], 5.0, 'plant.mismatch.mass_scale: 5.0 is outside'),
+    (['plant', 'mismatch', 'inertia_scale'], 'big', 'plant.mismatch.inertia_scale:'),
+    (['plant', 'mismatch', 'com_offset'], [0.0, 0.02], 'plant.mismatch.com_offset:'),
+    (['plant', 'mismatch', 'com_offset'], [0.0, 0.5, 0.0], 'plant.mismatch.com_offset[1]:'),
+    (['plant', 'mismatch', 'viscous_friction'], [0.0, -1.0, 0.0],
+     'plant.mismatch.viscous_friction[1]:'),
+    (['plant', 'wall'], {'axis': 'theta_x', 'stiffness': 1.0, 'damping': 0.0},
+     'plant.wall.angle: missing'),
+    (['plant', 'wall', 'axis'], 'x', 'plant.wall.axis:'),
+    (['plant', 'wall', 'stiffness'], -5.0, 'plant.wall.stiffness:'),
+    (['plant', 'wall', 'damping'], -1.0, 'plant.wall.damping:'),
+    (['plant', 'wall', 'side'], 2, 'plant.wall.side:'),
+    (['plant', 'wall', 'angle'], NAN, 'plant.wall.angle:'),
+    (['controller'], 1, 'controller:'),
+    (['controller', 'gain'], 1, 'controller.gain: unknown key'),
+    (['controller', 'robust_term'], 'smc', 'controller.robust_term:'),
+    (['controller', 'robust_gain_hz'], 0.0, 'controller.robust_gain_hz:'),
+    (['controller', 'robust_gain_hz'], 500.0, 'controller.robust_gain_hz: 500.0 Hz'),
+]
+
+
+@pytest.mark.parametrize('path,value,prefix', PLANT_BAD, ids=[_id(c) for c in PLANT_BAD])
+def test_bad_plant_or_controller_value_is_refused_naming_the_key(path, value, prefix):
+    tree = _tree('stiff_wall')
+    tree['plant']['mismatch'] = {'mass_scale': 1.2}
+    tree['controller'] = {'robust_term': 'momentum_dob'}
+    _set(tree, path, value)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(tree)
+    assert str(info.value).startswith(prefix), str(info.value)
+
+
+def test_wall_outside_the_workspace_is_refused(angle_limits):
+    tree = _tree('stiff_wall')
+    tree['plant']['wall']['angle'] = 0.9
+    with pytest.raises(ScenarioError, match='plant.wall.angle: 0.9 rad is outside'):
+        scenario_from_dict(tree, angle_limits=angle_limits)
+
+
+def test_plant_physics_reach_the_plant_node_parameters():
+    import argparse
+    from shoulder_sim import bringup
+    args = argparse.Namespace(mode='lockstep', rate=1000.0, duration=10.0,
+                              namespace='/shoulder', output_dir='/tmp/x')
+    for name in ('stiff_wall', 'contact_release_mismatch', 'contact_release'):
+        sc = load_scenario(_path(name))
+        p = bringup.node_parameters(sc, args, True)
+        plant = p['/shoulder/plant']['ros__parameters']
+        ctl = p['/shoulder/impedance_controller']['ros__parameters']
+        if sc.wall is not None:
+            assert (plant['wall_axis'], plant['wall_angle'], plant['wall_stiffness'],
+                    plant['wall_damping'], plant['wall_side']) == ('theta_x', 0.1, 5000.0,
+                                                                   60.0, 1)
+        else:
+            assert 'wall_axis' not in plant
+        if sc.mismatch is not None:
+            assert (plant['mass_scale'], plant['inertia_scale'], plant['com_offset']) == \
+                (1.2, 1.2, [0.02, 0.0, 0.0])
+            assert ctl['robust_term'] == 'momentum_dob'
+        else:
+            assert 'mass_scale' not in plant and 'robust_term' not in ctl

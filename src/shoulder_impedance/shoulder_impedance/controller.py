@@ -277,7 +277,7 @@ class ImpedanceController:
         self.robust_term = robust_term
         self.robust = (MomentumDisturbanceObserver(self.dynamics,
                                                    2.0 * math.pi * float(robust_gain_hz),
-                                                   limit=robust_limit)
+                                                   limit=robust_limit, average_two=True)
                        if robust_term == 'momentum_dob' else None)
         self.robust_counts = {'robust_held': 0, 'robust_clipped': 0}
         self._robust_t: float | None = None

@@ -53,7 +53,17 @@ and then, with delta_hat = delta, eq. 14 gives M theta_ddot = u, i.e. eq. 21 wit
 nominal M again: M_D e_ddot + B_D e_dot + K_D e = tau_e. delta_hat is the observer's output of
 the same sample (the torque estimate is algebraic: it uses this sample's measured forces, which
 answer the previous command), so the term lags delta by the observer (first order, K_O) and
-one sample. Its magnitude is clipped at `limit` per axis (N m): a sensor fault must not become
+one sample. Filters (all optional, `torque_filter_hz`, `output_filter_hz`, `average_two`): the
+observer's output carries the noise of p = M theta_dot (the velocity estimate) times K_O
+(about 2.5 N m at 50 Hz with the default sensor noise); the force-lag compensation
+(shoulder_impedance.distribution) multiplies a command's sample-to-sample change by
+1 / (1 - exp(-dt / T_f)) = 3.7, and the loop then alternates sign every sample (commands at
+the force limits at start, measured in the closed loop). The controller uses `average_two`,
+the mean of the last two estimates: a zero at the Nyquist frequency that removes that
+alternation for half a sample of delay (fitted omega_n and zeta unchanged, command chatter
+2.5 x smaller); a first-order output filter at 15-40 Hz removes more noise but its lag lowers
+zeta by 8-27 % on theta_y (measured), which is what the term is there to restore.
+Its magnitude is clipped at `limit` per axis (N m): a sensor fault must not become
 an unbounded torque.
 
 With an exact model delta = 0 and delta_hat is the observer's noise only (tested: the fitted
@@ -72,7 +82,9 @@ class MomentumDisturbanceObserver:
     """delta_hat, the model error torque of the nominal model [N m], generalized."""
 
     def __init__(self, dynamics, gain: float, *, limit: float = 50.0,
-                 contact_threshold: float = 2.0, learn_time: float = 0.2):
+                 contact_threshold: float = 2.0, learn_time: float = 0.2,
+                 torque_filter_hz: float = 0.0, output_filter_hz: float = 0.0,
+                 average_two: bool = False):
         if not np.isfinite(limit) or limit <= 0.0:
             raise ValueError(f'robust term limit must be positive [N m], got {limit!r}')
         if not np.isfinite(contact_threshold) or contact_threshold <= 0.0:
@@ -81,6 +93,16 @@ class MomentumDisturbanceObserver:
         if not np.isfinite(learn_time) or learn_time <= 0.0:
             raise ValueError(f'learn_time must be positive [s], got {learn_time!r}')
         self.learn_time = float(learn_time)
+        self.average_two = bool(average_two)
+        for name, v in (('torque_filter_hz', torque_filter_hz),
+                        ('output_filter_hz', output_filter_hz)):
+            if not np.isfinite(v) or v < 0.0:
+                raise ValueError(f'{name} must be >= 0 [Hz], got {v!r}')
+        self.torque_filter_w = 2.0 * np.pi * float(torque_filter_hz)
+        self.output_filter_w = 2.0 * np.pi * float(output_filter_hz)
+        self._tau_f = None
+        self._out_f = None
+        self._prev = None
         self.dynamics = dynamics
         self.observer = MomentumObserver(dynamics, gain)
         self.limit = float(limit)
@@ -100,6 +122,17 @@ class MomentumDisturbanceObserver:
         self.total = np.zeros(3)
         self.in_contact = False
         self.clipped = False
+        self._tau_f = None
+        self._out_f = None
+        self._prev = None
+
+    @staticmethod
+    def _low_pass(state, x, w, dt):
+        """First-order low-pass, exact for a held input over dt; None state: start at x."""
+        if state is None or not dt > 0.0:
+            return np.array(x, float)
+        a = np.exp(-w * dt)
+        return a * state + (1.0 - a) * x
 
     def update(self, dt: float, theta, theta_dot, measured_forces, tau_e_measured=None
                ) -> np.ndarray:
@@ -107,6 +140,9 @@ class MomentumDisturbanceObserver:
         the generalized external torque [N m] (None: learn in free motion, freeze in contact).
         Returns delta_hat [N m]."""
         tau = self.dynamics.actuator_torque(theta, measured_forces)       # eq. 15
+        if self.torque_filter_w > 0.0:
+            self._tau_f = self._low_pass(self._tau_f, tau, self.torque_filter_w, dt)
+            tau = self._tau_f
         if tau_e_measured is not None:
             # the measured contact is a known input: the output is the model error alone
             delta = self.observer.update(dt, theta, theta_dot,
@@ -125,6 +161,13 @@ class MomentumDisturbanceObserver:
             else:
                 a = dt / (self.learn_time + dt)          # backward-Euler first-order follower
                 delta = self.estimate + a * (r - self.estimate)
+        if self.output_filter_w > 0.0:
+            self._out_f = self._low_pass(self._out_f, delta, self.output_filter_w, dt)
+            delta = self._out_f
+        if self.average_two:
+            prev = self._prev if self._prev is not None else delta
+            self._prev = np.array(delta, float)
+            delta = 0.5 * (delta + prev)
         clipped = np.clip(delta, -self.limit, self.limit)
         self.clipped = bool(np.any(clipped != delta))
         self.estimate = clipped

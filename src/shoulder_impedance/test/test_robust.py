@@ -136,3 +136,22 @@ def test_unknown_robust_term_is_refused(params):
     from shoulder_impedance.gains import GainError
     with pytest.raises(GainError, match='robust_term'):
         ImpedanceController(params, target_from_parameters(4.0, 0.5, 0.5), robust_term='smc')
+
+
+def test_average_two_is_the_mean_of_the_last_two_estimates(params):
+    """The controller's Nyquist zero: each output is the mean of this and the previous raw
+    estimate (same observer, same inputs)."""
+    plant = ShoulderDynamics(_deviated(params, 1.2))
+    raw = MomentumDisturbanceObserver(ShoulderDynamics(params), 2 * np.pi * 50.0)
+    avg = MomentumDisturbanceObserver(ShoulderDynamics(params), 2 * np.pi * 50.0,
+                                      average_two=True)
+    j = plant.kinematics.jacobian_theta(THETA)
+    rng = np.random.default_rng(3)
+    prev = None
+    for k in range(50):
+        f = j @ np.linalg.solve(j.T @ j, plant.gravity(THETA)) + rng.normal(0.0, 2.0, 4)
+        d_raw = raw.update(DT, THETA, np.zeros(3), f, np.zeros(3))
+        d_avg = avg.update(DT, THETA, np.zeros(3), f, np.zeros(3))
+        expected = d_raw if prev is None else 0.5 * (d_raw + prev)
+        np.testing.assert_allclose(d_avg, expected, rtol=1e-12, atol=1e-12)
+        prev = d_raw

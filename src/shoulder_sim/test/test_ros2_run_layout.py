@@ -68,6 +68,7 @@ HOW_TO_START = {
     'fk_estimator': ('node', 'fk_estimator', {}),
     'benchmark': ('cli',),
     'bench': ('cli',),
+    'compare': ('cli',),
     'impedance_controller': ('node', 'impedance_controller', {}),
     'send_trajectory': ('cli',),
     # with no configuration it idles (relays nothing)

@@ -15,6 +15,11 @@ moment of locking (the trapped pressures), k = the description's hold_stiffness
 many RK4 steps as the fastest held mode needs (h |lambda|_max <= HOLD_STEP_BOUND). The next
 `step()` with a force command leaves the hold; the force loop starts from the held force.
 
+The plant's physics may differ from the description the controller uses (`physical`: mass,
+centre of mass, inertia, viscous friction; shoulder_sim.mismatch), and a virtual wall
+(shoulder_sim.wall) may act on it as environment torque inside the integrator, in the tau_e
+convention of eq. 14; `contact_torque()` is what a torque sensor at the contact measures.
+
 A step that would leave the state non-finite, or whose mass matrix is not positive definite
 (a state the model cannot integrate), raises PlantStateError and leaves the state as it was:
 the plant never produces NaN.
@@ -59,6 +64,7 @@ class PlantSimulator:
         self.dynamics = ShoulderDynamics(self.physical)     # the plant's physics (eq. 14)
         self.friction = np.asarray(getattr(self.physical, 'viscous_friction', (0.0,) * 3), float)
         self.wall = wall
+        self._environment = wall is not None or bool(np.any(self.friction != 0.0))
         self.kin = self.dynamics.kinematics
         self.substeps = int(substeps)
         self.tau_f = params.force_time_constant if actuator_dynamics else 0.0
@@ -130,8 +136,10 @@ class PlantSimulator:
                     stop = True
         tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
         m, v, g = self.dynamics.model(theta, theta_dot)
-        theta_ddot = solve_spd3(m, tau - v - g - tau_e
-                                - self.environment_torque(theta, theta_dot))   # seed eq. 14
+        rhs = tau - v - g - tau_e
+        if self._environment:                      # the wall and the friction
+            rhs = rhs - self.environment_torque(theta, theta_dot)
+        theta_ddot = solve_spd3(m, rhs)            # seed eq. 14
         if self.holding or self.tau_f <= 0.0:
             f_dot = np.zeros(4)
         else:

@@ -407,6 +407,12 @@ class ImpedanceControllerNode(Node):
                                    f'reference limited, compliance reduced',
                                    throttle_duration_sec=1.0)
         self.edge_zone = zone
+        robust = self.controller.robust
+        if robust is not None and robust.clipped:
+            self.get_logger().warn(
+                f'robust term clipped at robust_limit {robust.limit:g} N m: model error '
+                f'estimate {[round(float(x), 2) for x in robust.estimate]} N m (a sensor fault or '
+                f'a model error beyond the limit)', throttle_duration_sec=1.0)
 
     def publish_diagnostics(self, message: str = ''):
         counts = self.loop.counts()
@@ -420,13 +426,21 @@ class ImpedanceControllerNode(Node):
         if not message:
             self._window_totals = totals
             self._window_samples = counts['samples']
-        level = DiagnosticStatus.WARN if bad or fallback or idle else DiagnosticStatus.OK
+        clipped_total = self.controller.robust_counts['robust_clipped']
+        clipped = clipped_total - getattr(self, '_window_clipped', 0)
+        if not message:
+            self._window_clipped = clipped_total
+        level = (DiagnosticStatus.WARN if bad or fallback or idle or clipped
+                 else DiagnosticStatus.OK)
         sat_now = self.saturation.recent()[0]
         errors = [t for t in (self.run_error, self.edge_error) if t]
         if self.saturation.persistent():
             errors.append(f'saturation persists: {self.saturation.fraction():.0%} of the last '
                           f'second\'s samples (limit {self.sat_fraction:.0%})')
         warn = ''
+        if clipped:
+            warn = (f'robust term clipped at robust_limit in {clipped} samples since the last '
+                    f'diagnostics')
         if sat_now:
             warn = f'{sat_now} saturated samples in the last second (actuators ' \
                    f'{self.saturation.per_actuator} in all)'

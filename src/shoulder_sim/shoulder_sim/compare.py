@@ -28,9 +28,9 @@ for the wall the contact torque vs k_D K_w / (k_D + K_w) d), the eq. 21 residual
 over the axes) [N m], the peak |measured actuator force| [N], the saturation count (plant steps
 whose command was clipped at the force limits, from run.json) and the report's verdict.
 Exit code: 0 when every variant that ran produced a summary, 1 otherwise.
-Time: each 15 s variant takes 50-90 s of wall time on an otherwise idle 2-core machine
+Time: each 15 s variant takes 30-90 s of wall time on an otherwise idle 2-core machine
 (lockstep at about 300 steps/s, then the report), about twice that under load; the variants
-run one after another.
+run one after another (the five variants of this branch: about 4 minutes).
 """
 from __future__ import annotations
 

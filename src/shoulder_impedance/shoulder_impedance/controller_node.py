@@ -110,6 +110,19 @@ class ImpedanceControllerNode(Node):
         lag_on = d(self, 'force_lag_compensation', True,
                    'pre-compensate the first-order force loop with the measured forces '
                    '(then actuator_states of each sample is a required input); read-only')
+        robust_term = d(self, 'robust_term', 'none',
+                        'robust term added to eq. 19 (shoulder_impedance.robust): none (the '
+                        "paper's law) | momentum_dob (a disturbance observer on the generalized "
+                        'momentum estimates the nominal model\'s error from the motion, the '
+                        'measured forces and the measured external torque, which it does not '
+                        'learn; then actuator_states of each sample is a required input)',
+                        additional='one of: none, momentum_dob')
+        robust_gain = d(self, 'robust_gain_hz', 50.0,
+                        'bandwidth of the robust term\'s momentum observer K_O / (2 pi) [Hz]',
+                        float_range_=(1.0, 200.0))
+        robust_limit = d(self, 'robust_limit', 50.0,
+                         'largest |model error estimate| added to eq. 19, per axis [N m]',
+                         float_range_=(0.1, 1000.0))
         live['residual_filter_hz'] = d(
             self, 'residual_filter_hz', 20.0,
             'cutoff of the critically damped low-pass applied to e and tau_e before the eq. 21 '
@@ -155,6 +168,13 @@ class ImpedanceControllerNode(Node):
             raise ri.fatal(self, f'external_torque_source must be one of '
                                  f'{", ".join(TORQUE_SOURCES)}, got {self.torque_source!r}')
         self.torque_topic = TORQUE_SOURCES[self.torque_source]
+        if robust_term != 'none' and self.torque_source != 'measured':
+            # the robust term tells the model error from the contact by the measured torque:
+            # with an estimate (itself model error plus contact) or none it would learn the
+            # contact as model error and cancel the compliance the impedance should show
+            raise ri.fatal(self, f'robust_term {robust_term} needs external_torque_source '
+                                 f'measured (it separates the model error from the contact by '
+                                 f'the measured torque), got {self.torque_source}')
         self.params = ri.load_description(params_file)
         probe = ctl.ImpedanceController(self.params, ctl.target_from_parameters(4.0, 0.5, 0.5))
         try:
@@ -171,9 +191,13 @@ class ImpedanceControllerNode(Node):
             self.get_logger().warn(f'{", ".join(ignored)} given but not used: the gain matrices '
                                    f'are given (see stiffness_matrix, inertia_matrix)')
         self.input_timeout = self.settings.values['input_timeout']
-        self.controller = ctl.ImpedanceController(
-            self.params, target, force_lag_compensation=lag_on,
-            residual_filter_hz=self.settings.values['residual_filter_hz'])
+        try:
+            self.controller = ctl.ImpedanceController(
+                self.params, target, force_lag_compensation=lag_on,
+                residual_filter_hz=self.settings.values['residual_filter_hz'],
+                robust_term=robust_term, robust_gain_hz=robust_gain, robust_limit=robust_limit)
+        except (GainError, ValueError) as exc:
+            raise ri.fatal(self, f'robust term: {exc}')
         try:
             self.controller.edge = WorkspaceEdge(self.params.angle_limits, margin)
         except ValueError as exc:
@@ -188,7 +212,7 @@ class ImpedanceControllerNode(Node):
         self.edge_error = ''
         self.edge_zone = 'inside'
         self.required = ctl.required_inputs(torque=self.torque_topic is not None,
-                                            forces=lag_on)
+                                            forces=lag_on or robust_term != 'none')
         self.loop = ctl.ControlLoop(self.controller, self.required, self.input_timeout)
         self.gains = ctl.gains_json(target)
         self._proposal = None
@@ -224,7 +248,9 @@ class ImpedanceControllerNode(Node):
                 if self.torque_topic else 'none, tau_e = 0 in the law (no torque input)'))
         self.get_logger().info(
             f'impedance_controller: {self._gains_text(target)}, force-lag compensation '
-            f'{"on" if lag_on else "off"}; inputs matched by stamp: {self._required_topics()}, '
+            f'{"on" if lag_on else "off"}, robust term {robust_term}'
+            + (f' ({robust_gain:g} Hz, limit {robust_limit:g} N m)' if robust_term != 'none'
+               else '') + f'; inputs matched by stamp: {self._required_topics()}, '
             f'input_timeout {self.input_timeout:g} s; holding the current orientation until a '
             f'reference arrives on {self.resolve_topic_name(contract.REFERENCE)}')
 
@@ -416,6 +442,12 @@ class ImpedanceControllerNode(Node):
             self.throttled.warn(f'platform within the workspace margin on {", ".join(axes)}: '
                                 f'reference limited, compliance reduced')
         self.edge_zone = zone
+        robust = self.controller.robust
+        if robust is not None and robust.clipped:
+            self.get_logger().warn(
+                f'robust term clipped at robust_limit {robust.limit:g} N m: model error '
+                f'estimate {[round(float(x), 2) for x in robust.estimate]} N m (a sensor fault or '
+                f'a model error beyond the limit)', throttle_duration_sec=1.0)
 
     def publish_diagnostics(self, message: str = ''):
         counts = self.loop.counts()
@@ -429,13 +461,21 @@ class ImpedanceControllerNode(Node):
         if not message:
             self._window_totals = totals
             self._window_samples = counts['samples']
-        level = DiagnosticStatus.WARN if bad or fallback or idle else DiagnosticStatus.OK
+        clipped_total = self.controller.robust_counts['robust_clipped']
+        clipped = clipped_total - getattr(self, '_window_clipped', 0)
+        if not message:
+            self._window_clipped = clipped_total
+        level = (DiagnosticStatus.WARN if bad or fallback or idle or clipped
+                 else DiagnosticStatus.OK)
         sat_now = self.saturation.recent()[0]
         errors = [t for t in (self.run_error, self.edge_error) if t]
         if self.saturation.persistent():
             errors.append(f'saturation persists: {self.saturation.fraction():.0%} of the last '
                           f'second\'s samples (limit {self.sat_fraction:.0%})')
         warn = ''
+        if clipped:
+            warn = (f'robust term clipped at robust_limit in {clipped} samples since the last '
+                    f'diagnostics')
         if sat_now:
             warn = f'{sat_now} saturated samples in the last second (actuators ' \
                    f'{self.saturation.per_actuator} in all)'
@@ -466,6 +506,8 @@ class ImpedanceControllerNode(Node):
                        'input_timeout': self.input_timeout,
                        'external_torque_source': self.torque_source,
                        'force_lag_compensation': self.controller.lag_compensation,
+                       'robust_term': self.controller.robust_term,
+                       **self.controller.robust_counts,
                        'last_error': self.last_error})
         values.update(self.gains)
         values.update({'gains_ramping': self.controller._ramp is not None,

@@ -229,6 +229,7 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'actuator_model': scenario.actuator_model,
     }
     plant.update(scenario.plant_fault_parameters())      # sensor_faults (LVDT)
+    plant.update(plant_physics_parameters(scenario))       # plant.mismatch, plant.wall
     controller = {
         **({'input_timeout': LOCKSTEP_WAIT} if args.mode == 'lockstep' else {}),
         'control_rate_hz': float(args.rate),      # the gain bounds depend on the sample time
@@ -237,6 +238,10 @@ def node_parameters(scenario, args, use_sim_time: bool) -> dict:
         'desired_inertia': [float(x) for x in scenario.desired_inertia],
     }
     controller['external_torque_source'] = scenario.external_torque_source   # tau_e source
+    if getattr(scenario, 'robust_term', 'none') != 'none':          # controller.robust_term
+        controller['robust_term'] = scenario.robust_term
+        if scenario.robust_gain_hz is not None:
+            controller['robust_gain_hz'] = float(scenario.robust_gain_hz)
     common = {'use_sim_time': use_sim_time}
     prio, pin = getattr(args, 'rt_priority', 0), getattr(args, 'pin_cpus', False)
     loop = {'sched_priority': prio} if prio else {}
@@ -265,6 +270,22 @@ def torque_connections(source: str, rec: int) -> dict:
     recorders listen."""
     return {contract.EXTERNAL_TORQUE: (1, rec + (source == 'measured')),
             contract.EXTERNAL_TORQUE_ESTIMATE: (1, rec + (source == 'estimated'))}
+
+
+def plant_physics_parameters(scenario) -> dict:
+    """The plant node's parameters of the scenario's plant.mismatch and plant.wall."""
+    out = {}
+    m = getattr(scenario, 'mismatch', None)
+    if m is not None:
+        out.update({'mass_scale': float(m.mass_scale), 'inertia_scale': float(m.inertia_scale),
+                    'com_offset': [float(x) for x in m.com_offset],
+                    'viscous_friction': [float(x) for x in m.viscous_friction]})
+    w = getattr(scenario, 'wall', None)
+    if w is not None:
+        out.update({'wall_axis': w.axis_name, 'wall_angle': float(w.angle),
+                    'wall_stiffness': float(w.stiffness), 'wall_damping': float(w.damping),
+                    'wall_side': int(w.side)})
+    return out
 
 
 def scenario_descriptions() -> list[tuple[str, str]]:

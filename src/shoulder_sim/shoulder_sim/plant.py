@@ -25,6 +25,11 @@ command 0: the spool centres, no oil flows, the oil column locks the actuator), 
 period takes as many RK4 steps as the fastest mode needs (h |lambda| <= hydraulics.STEP_BOUND,
 lambda bounded from the orifice slope, the spool and the oil springs on the platform).
 
+The plant's physics may differ from the description the controller uses (`physical`: mass,
+centre of mass, inertia, viscous friction; shoulder_sim.mismatch), and a virtual wall
+(shoulder_sim.wall) may act on it as environment torque inside the integrator, in the tau_e
+convention of eq. 14; `contact_torque()` is what a torque sensor at the contact measures.
+
 A step that would leave the state non-finite, or whose mass matrix is not positive definite
 (a state the model cannot integrate), raises PlantStateError and leaves the state as it was:
 the plant never produces NaN.
@@ -61,7 +66,12 @@ class PlantSimulator:
                  end_stop_stiffness: float = 2.0e6, end_stop_damping: float = 2.0e3,
                  theta0=(0.0, 0.0, 0.0), actuator_model: str | None = None,
                  force_loop_crossover_hz: float = 0.0, force_loop_integral_ratio=None,
-                 force_loop_rate_hz=None):
+                 force_loop_rate_hz=None, physical: ShoulderParameters | None = None,
+                 wall=None):
+        """physical: the plant's own physical parameters (mass, centre of mass, inertia,
+        friction: shoulder_sim.mismatch.deviated_parameters); None: the description `params`
+        (an exact model). wall: a shoulder_sim.wall.VirtualWall acting as environment, or None.
+        """
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
         if actuator_model is None:
@@ -73,7 +83,11 @@ class PlantSimulator:
         self.hydraulic = actuator_model == 'hydraulic'
         actuator_dynamics = actuator_model == 'first_order'
         self.params = params
-        self.dynamics = ShoulderDynamics(params)
+        self.physical = physical if physical is not None else params
+        self.dynamics = ShoulderDynamics(self.physical)     # the plant's physics (eq. 14)
+        self.friction = np.asarray(getattr(self.physical, 'viscous_friction', (0.0,) * 3), float)
+        self.wall = wall
+        self._environment = wall is not None or bool(np.any(self.friction != 0.0))
         self.kin = self.dynamics.kinematics
         self.substeps = int(substeps)
         self.tau_f = params.force_time_constant if actuator_dynamics else 0.0
@@ -190,12 +204,31 @@ class PlantSimulator:
                     stop = True
         tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
         m, v, g = self.dynamics.model(theta, theta_dot)
-        theta_ddot = solve_spd3(m, tau - v - g - tau_e)   # seed eq. 14
+        rhs = tau - v - g - tau_e
+        if self._environment:                      # the wall and the friction
+            rhs = rhs - self.environment_torque(theta, theta_dot)
+        theta_ddot = solve_spd3(m, rhs)            # seed eq. 14
         if self.holding or self.tau_f <= 0.0:
             f_dot = np.zeros(4)
         else:
             f_dot = (f_cmd - forces) / self.tau_f
         return theta_dot, theta_ddot, f_dot, stop
+
+    def environment_torque(self, theta, theta_dot) -> np.ndarray:
+        """The torque of the plant's own environment, in the tau_e convention of eq. 14
+        (what the platform exerts on it): the virtual wall's contact torque plus the viscous
+        friction b theta_dot [N m], generalized."""
+        out = self.friction * theta_dot
+        if self.wall is not None:
+            out = out + self.wall.torque(theta, theta_dot)
+        return out
+
+    def contact_torque(self) -> np.ndarray:
+        """The wall's contact torque at the current state (what a torque sensor between
+        the platform and the wall measures), generalized, tau_e convention [N m]."""
+        if self.wall is None:
+            return np.zeros(3)
+        return self.wall.torque(self.theta, self.theta_dot)
 
     def step(self, force_command, tau_e, dt: float) -> None:
         """Advance by dt [s] holding force_command [N] and generalized tau_e [N m].
@@ -303,7 +336,10 @@ class PlantSimulator:
                     f_total[i] += self.k_stop * (self.l_min - li) - self.c_stop * min(l_dot[i], 0.0)
                     stop = True
         m, v, g = self.dynamics.model(th, thd)
-        theta_ddot = solve_spd3(m, j.T @ f_total - v - g - tau_e)
+        rhs = j.T @ f_total - v - g - tau_e
+        if self._environment:                      # the wall and the friction, as above
+            rhs = rhs - self.environment_torque(th, thd)
+        theta_ddot = solve_spd3(m, rhs)
         return thd, theta_ddot, h_dot, stop
 
     def _step_hydraulic(self, f_cmd, tau_e, dt, holding):

@@ -69,6 +69,10 @@ class Scenario:
     noise_seed: int
     actuator_model: str = 'first_order'   # plant.actuator_model
     source_file: str = ''
+    mismatch: Any = None              # plant.mismatch: shoulder_sim.mismatch.ModelMismatch
+    wall: Any = None                  # plant.wall: shoulder_sim.wall.VirtualWall
+    robust_term: str = 'none'         # controller.robust_term (shoulder_impedance.robust)
+    robust_gain_hz: float | None = None   # controller.robust_gain_hz (None: the node's default)
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
     lvdt_fault: Any = None            # shoulder_sim.sensor_faults.LvdtFault or None
     estimator: Mapping[str, Any] = field(default_factory=dict)   # fk_estimator parameters
@@ -109,13 +113,29 @@ EXTERNAL_TORQUE_SOURCES = ('measured', 'estimated', 'none')
 
 
 def _controller_section(v: Any) -> dict:
-    """The validated `controller` section: {'external_torque_source': ...}."""
-    c = _mapping('controller', v, {'external_torque_source'}, set())
+    """The validated `controller` section: the tau_e source and the robust term
+    (shoulder_impedance.robust): {'external_torque_source', 'robust_term', 'robust_gain_hz'}."""
+    from shoulder_impedance.robust import ROBUST_TERMS
+    c = _mapping('controller', v, {'external_torque_source', 'robust_term', 'robust_gain_hz'},
+                 set())
     source = c.get('external_torque_source', 'measured')
     if source not in EXTERNAL_TORQUE_SOURCES:
         raise ScenarioError(f'controller.external_torque_source: expected one of '
                             f'{", ".join(EXTERNAL_TORQUE_SOURCES)}, got {source!r}')
-    return {'external_torque_source': source}
+    term = c.get('robust_term', 'none')
+    if term not in ROBUST_TERMS:
+        raise ScenarioError(f'controller.robust_term: expected one of {", ".join(ROBUST_TERMS)}, '
+                            f'got {term!r}')
+    if term != 'none' and source != 'measured':
+        raise ScenarioError(f'controller.robust_term: {term} separates the model error from the '
+                            f'contact by the measured external torque; it needs '
+                            f'external_torque_source measured, got {source!r}')
+    gain = None
+    if 'robust_gain_hz' in c:
+        gain = _num('controller.robust_gain_hz', c['robust_gain_hz'], positive=True)
+        if gain > 200.0:
+            raise ScenarioError(f'controller.robust_gain_hz: {gain} Hz is above 200 Hz')
+    return {'external_torque_source': source, 'robust_term': term, 'robust_gain_hz': gain}
 
 
 def _num(key: str, v: Any, *, positive=False, nonneg=False) -> float:
@@ -148,6 +168,51 @@ def _mapping(key: str, v: Any, allowed: set[str], required: set[str]) -> Mapping
         if k not in v:
             raise ScenarioError(f'{key + "." if key else ""}{k}: missing')
     return v
+
+
+# ---- the optional `plant:` mapping: one validation function per sub-key
+_PLANT_KEYS = {'actuator_model', 'mismatch', 'wall'}
+
+
+def _plant_mismatch(v: Any):
+    """plant.mismatch: the plant's physics deviated from the description (shoulder_sim.mismatch)."""
+    from shoulder_sim.mismatch import MismatchError, ModelMismatch
+    m = _mapping('plant.mismatch', v, {'mass_scale', 'inertia_scale', 'com_offset',
+                                       'viscous_friction'}, set())
+    kw = {}
+    for k in ('mass_scale', 'inertia_scale'):
+        if k in m:
+            kw[k] = _num(f'plant.mismatch.{k}', m[k], positive=True)
+    if 'com_offset' in m:
+        kw['com_offset'] = _vec3('plant.mismatch.com_offset', m['com_offset'])
+    if 'viscous_friction' in m:
+        kw['viscous_friction'] = _vec3('plant.mismatch.viscous_friction',
+                                       m['viscous_friction'], nonneg=True)
+    try:
+        return ModelMismatch(**kw)
+    except MismatchError as exc:
+        raise ScenarioError(f'plant.mismatch.{exc}') from exc
+
+
+def _plant_wall(v: Any, angle_limits=None):
+    """plant.wall: a stiff virtual wall on one axis (shoulder_sim.wall)."""
+    from shoulder_sim.wall import VirtualWall
+    w = _mapping('plant.wall', v, {'axis', 'angle', 'stiffness', 'damping', 'side'},
+                 {'axis', 'angle', 'stiffness', 'damping'})
+    if w['axis'] not in AXES:
+        raise ScenarioError(f'plant.wall.axis: expected one of {", ".join(AXES)}, '
+                            f'got {w["axis"]!r}')
+    angle = _num('plant.wall.angle', w['angle'])
+    if angle_limits is not None and not angle_limits[0] < angle < angle_limits[1]:
+        raise ScenarioError(f'plant.wall.angle: {angle} rad is outside the workspace '
+                            f'[{angle_limits[0]:.4f}, {angle_limits[1]:.4f}] rad')
+    side = w.get('side', 1)
+    if side not in (1, -1) or isinstance(side, bool):
+        raise ScenarioError(f'plant.wall.side: expected 1 or -1, got {side!r}')
+    return VirtualWall(axis=AXES.index(w['axis']), angle=angle,
+                       stiffness=_num('plant.wall.stiffness', w['stiffness'], positive=True),
+                       damping=_num('plant.wall.damping', w['damping'], nonneg=True),
+                       side=int(side))
 
 
 def scenario_from_dict(tree: Any, source_file: str = '<dict>',
@@ -218,11 +283,13 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     seed = noise.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f'sensor_noise.seed: expected a non-negative integer, got {seed!r}')
-    plant = _mapping('plant', top.get('plant', {}), {'actuator_model'}, set())
+    plant = _mapping('plant', top.get('plant', {}), _PLANT_KEYS, set())
     actuator_model = plant.get('actuator_model', 'first_order')
     if actuator_model not in ACTUATOR_MODELS:
         raise ScenarioError(f'plant.actuator_model: expected one of {", ".join(ACTUATOR_MODELS)}, '
                             f'got {actuator_model!r}')
+    mismatch = _plant_mismatch(plant['mismatch']) if 'mismatch' in plant else None
+    wall = _plant_wall(plant['wall'], angle_limits) if 'wall' in plant else None
     desc = top.get('description', '')
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
@@ -237,7 +304,9 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
                     damping_ratio=zeta, desired_inertia=m_d, noise_enabled=enabled,
                     noise_seed=seed, actuator_model=actuator_model, source_file=source_file,
                     raw=dict(top), lvdt_fault=lvdt_fault, estimator=dict(est),
-                    external_torque_source=controller['external_torque_source'])
+                    external_torque_source=controller['external_torque_source'],
+                    mismatch=mismatch, wall=wall, robust_term=controller['robust_term'],
+                    robust_gain_hz=controller['robust_gain_hz'])
 
 
 def _sensor_faults(v: Any, duration: float):

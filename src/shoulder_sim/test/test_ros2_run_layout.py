@@ -68,6 +68,7 @@ HOW_TO_START = {
     'fk_estimator': ('node', 'fk_estimator', {}),
     'benchmark': ('cli',),
     'bench': ('cli',),
+    'compare': ('cli',),
     'impedance_controller': ('node', 'impedance_controller', {}),
     # two nodes in one process; the test waits for the first one
     'control_pipeline': ('node', 'fk_estimator', {}),

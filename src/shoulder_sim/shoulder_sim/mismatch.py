@@ -80,7 +80,9 @@ def check_mismatch(m: ModelMismatch) -> None:
 class PlantParameters(ShoulderParameters):
     """ShoulderParameters whose centre of mass may lie off the body z axis."""
     com_offset: tuple = (0.0, 0.0, 0.0)                # [m], added to (0, 0, com_height)
-    viscous_friction: tuple = (0.0, 0.0, 0.0)          # [N m s/rad]
+    # [N m s/rad] per generalized axis (not the description's hydraulics.viscous_friction,
+    # the actuator rods' [N s/m])
+    axis_friction: tuple = (0.0, 0.0, 0.0)
     mismatch: ModelMismatch = field(default_factory=ModelMismatch)
 
     @property
@@ -107,5 +109,5 @@ def deviated_parameters(nominal: ShoulderParameters,
                   inertia_com=np.asarray(nominal.inertia_com) * m.inertia_scale)
     return PlantParameters(**fields,
                            com_offset=tuple(float(x) for x in base_offset + m.com_offset),
-                           viscous_friction=tuple(float(x) for x in m.viscous_friction),
+                           axis_friction=tuple(float(x) for x in m.viscous_friction),
                            mismatch=m)

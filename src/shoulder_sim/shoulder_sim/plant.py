@@ -85,7 +85,7 @@ class PlantSimulator:
         self.params = params
         self.physical = physical if physical is not None else params
         self.dynamics = ShoulderDynamics(self.physical)     # the plant's physics (eq. 14)
-        self.friction = np.asarray(getattr(self.physical, 'viscous_friction', (0.0,) * 3), float)
+        self.friction = np.asarray(getattr(self.physical, 'axis_friction', (0.0,) * 3), float)
         self.wall = wall
         self._environment = wall is not None or bool(np.any(self.friction != 0.0))
         self.kin = self.dynamics.kinematics

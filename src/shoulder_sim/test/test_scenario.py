@@ -607,8 +607,14 @@ def test_controller_external_torque_source_values(source):
      r"'sensor'"),
     ({'external_torque_source': True}, r'^controller.external_torque_source: expected one of'),
     ({'torque_source': 'estimated'},
-     r'^controller.torque_source: unknown key \(allowed: external_torque_source\)'),
+     r'^controller.torque_source: unknown key \(allowed: external_torque_source, '
+     r'robust_gain_hz, robust_term\)'),
     ('estimated', r"^controller: expected a mapping, got 'estimated'"),
+    # the robust term tells model error from contact by the measured torque
+    ({'robust_term': 'momentum_dob', 'external_torque_source': 'estimated'},
+     r'^controller.robust_term: momentum_dob separates the model error from the contact'),
+    ({'robust_term': 'momentum_dob', 'external_torque_source': 'none'},
+     r'^controller.robust_term: momentum_dob .* needs external_torque_source measured'),
 ])
 def test_controller_section_errors_name_the_key(section, message):
     tree = _tree()

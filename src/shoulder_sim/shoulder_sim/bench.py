@@ -449,6 +449,12 @@ LEVERS = (
 )
 
 
+def loop_summary(x: dict) -> str:
+    """One log line of a closed-loop entry."""
+    return (f'{fmt(x["achieved_hz"], " Hz")}, answered {fmt(x["answered"], "", 3)}, latency '
+            f'median {fmt(x["latency_median_ms"], " ms", 2)}')
+
+
 def realtime_entry(runs: list[dict], rate: float, duration: float) -> dict:
     """bench.json's entry for realtime runs at one rate."""
     good = [r for r in runs if 'error' not in r]
@@ -550,10 +556,7 @@ def main(argv=None) -> int:
                                  '--duration', str(dur_rt)])
                     for i in range(rep)]
             res['realtime'][str(rate)] = realtime_entry(runs, rate, dur_rt)
-            r_ = res['realtime'][str(rate)]
-            log(f'realtime {rate} Hz: {fmt(r_["achieved_hz"], " Hz")}, answered '
-                f'{fmt(r_["answered"], "", 3)}, latency median '
-                f'{fmt(r_["latency_median_ms"], " ms", 2)}')
+            log(f'realtime {rate} Hz: {loop_summary(res["realtime"][str(rate)])}')
 
     if 'levers' in sections:
         # each lever alone and combined, realtime 1 kHz (recorder on unless said), and the
@@ -577,10 +580,7 @@ def main(argv=None) -> int:
                 log(f'lever {label}: {fmt(st, " steps/s")}')
             else:
                 res['levers'][label] = {'flags': extra, **realtime_entry(runs, 1000, dur_lv)}
-                x = res['levers'][label]
-                log(f'lever {label}: {fmt(x["achieved_hz"], " Hz")}, answered '
-                    f'{fmt(x["answered"], "", 3)}, latency median '
-                    f'{fmt(x["latency_median_ms"], " ms", 2)}')
+                log(f'lever {label}: {loop_summary(res["levers"][label])}')
 
     if 'hardware' in sections:
         # the same at the hardware side of hardware mode: a driver at 1 kHz
@@ -591,9 +591,7 @@ def main(argv=None) -> int:
             runs = [hardware_run(work, f'hardware_{label}_{i}', flags, dur_hw)
                     for i in range(rep)]
             res['hardware'][label] = {'flags': flags, **realtime_entry(runs, 1000, dur_hw)}
-            x = res['hardware'][label]
-            log(f'hardware {label}: answered {fmt(x["answered"], "", 3)}, latency median '
-                f'{fmt(x["latency_median_ms"], " ms", 2)}')
+            log(f'hardware {label}: {loop_summary(res["hardware"][label])}')
 
     if a.growth > 0.0:
         flags = dict(LEVERS)['fifo_one_process_pinned']
@@ -603,10 +601,8 @@ def main(argv=None) -> int:
         res['growth'] = {'flags': flags, **realtime_entry([run], 1000, a.growth),
                          'memory': run.get('memory', {})}
         x = res['growth']
-        log(f'growth {a.growth:g} s: {fmt(x["achieved_hz"], " Hz")}, answered '
-            f'{fmt(x["answered"], "", 3)}, latency median {fmt(x["latency_median_ms"], " ms", 2)}'
-            f', memory growth ' + ', '.join(f'{n} {m["growth_kb"]} kB'
-                                           for n, m in x['memory'].items()))
+        log(f'growth {a.growth:g} s: {loop_summary(x)}, memory growth '
+            + ', '.join(f'{n} {m["growth_kb"]} kB' for n, m in x['memory'].items()))
 
     if 'inprocess' in sections:
         runs = [in_process_steps(dur_lock) for _ in range(rep)]
@@ -725,6 +721,24 @@ def plot(res: dict, path: str):
     plt.close(fig)
 
 
+def loop_rows(title: str, x: dict, *, rate=True, safe_state=True, cpu=True) -> list:
+    """The table rows of one closed-loop entry (realtime_entry's keys)."""
+    answered = f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'
+    rows = ([(f'{title}: samples/s', fmt(x['achieved_hz'], '')),
+             ('  answered with their stamp / before next sample', answered)] if rate else
+            [(f'{title}: answered with their stamp / before next sample', answered)])
+    rows.append(('  latency median / p99 / max [ms]',
+                 ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms', 'latency_p99_ms',
+                                                       'latency_max_ms'))))
+    if safe_state:
+        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
+    if cpu:
+        rows.append(('  CPU share per process', ', '.join(
+            f'{n} {s["median"]:.2f}' for n, s in x.get('cpu_share', {}).items()
+            if s['median'] is not None)))
+    return rows
+
+
 def table(r: dict) -> str:
     rows = [('what', 'measured (median (min..max))')]
     for ex, x in r.get('ring', {}).items():
@@ -734,50 +748,20 @@ def table(r: dict) -> str:
         rows.append((f'lockstep free_motion {label.replace("_", " ")}',
                      fmt(x['steps_per_s'], ' steps/s') + ratio))
     for rate, x in r.get('realtime', {}).items():
-        rows.append((f'realtime {rate} Hz + recorder: samples/s', fmt(x['achieved_hz'], '')))
-        rows.append((f'  answered with their stamp / before next sample',
-                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
-        rows.append((f'  latency median / p99 / max [ms]',
-                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
-                                                           'latency_p99_ms', 'latency_max_ms'))))
-        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
-        rows.append(('  CPU share per process', ', '.join(
-            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
-            if s['median'] is not None)))
+        rows += loop_rows(f'realtime {rate} Hz + recorder', x)
     for label, x in r.get('levers', {}).items():
-        name = f'lever {label}'
         if 'steps_per_s' in x:
             ratio = f', {x["ratio_to_ring"]:.2f} x ring' if x.get('ratio_to_ring') else ''
-            rows.append((name, fmt(x['steps_per_s'], ' steps/s') + ratio))
-            continue
-        rows.append((f'{name}: samples/s', fmt(x['achieved_hz'], '')))
-        rows.append(('  answered / before next sample',
-                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
-        rows.append(('  latency median / p99 / max [ms]',
-                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
-                                                           'latency_p99_ms', 'latency_max_ms'))))
-        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
-        rows.append(('  CPU share per process', ', '.join(
-            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
-            if s['median'] is not None)))
+            rows.append((f'lever {label}', fmt(x['steps_per_s'], ' steps/s') + ratio))
+        else:
+            rows += loop_rows(f'lever {label}', x)
     for label, x in r.get('hardware', {}).items():
-        rows.append((f'hardware mode, driver 1 kHz, {label}: answered / before next sample',
-                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
-        rows.append(('  latency median / p99 / max [ms]',
-                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
-                                                           'latency_p99_ms', 'latency_max_ms'))))
-        rows.append(('  CPU share per process', ', '.join(
-            f'{n} {s["median"]:.2f}' for n, s in x['cpu_share'].items()
-            if s['median'] is not None)))
+        rows += loop_rows(f'hardware mode, driver 1 kHz, {label}', x, rate=False,
+                          safe_state=False)
     if 'growth' in r:
         x = r['growth']
-        rows.append((f'growth run {x["duration"]:g} s (fifo_one_process_pinned): samples/s',
-                     fmt(x['achieved_hz'], '')))
-        rows.append(('  answered / before next sample',
-                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
-        rows.append(('  latency median / p99 / max [ms]',
-                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
-                                                           'latency_p99_ms', 'latency_max_ms'))))
+        rows += loop_rows(f'growth run {x["duration"]:g} s (fifo_one_process_pinned)', x,
+                          safe_state=False, cpu=False)
         rows.append(('  resident memory, quarter -> end [MB]', ', '.join(
             f'{n} {m["rss_quarter_kb"] / 1024:.1f} -> {m["rss_end_kb"] / 1024:.1f}'
             for n, m in x['memory'].items())))
@@ -796,15 +780,7 @@ def table(r: dict) -> str:
         rows.append((f'{x["shoulders"]} shoulder(s) at once: steps/s each',
                      fmt(x['steps_per_s_each'])))
     if 'netns' in r:
-        x = r['netns']
-        rows.append(('two netns (veth, UDP), realtime 500 Hz: samples/s',
-                     fmt(x['achieved_hz'], '')))
-        rows.append(('  answered with their stamp / before next sample',
-                     f'{fmt(x["answered"], "", 3)} / {fmt(x["in_period"], "", 3)}'))
-        rows.append(('  latency median / p99 / max [ms]',
-                     ' / '.join(fmt(x[k], '', 2) for k in ('latency_median_ms',
-                                                           'latency_p99_ms', 'latency_max_ms'))))
-        rows.append(('  safe-state entries (command watchdog)', fmt(x['safe_state_entries'])))
+        rows += loop_rows('two netns (veth, UDP), realtime 500 Hz', r['netns'], cpu=False)
     for section in ('lockstep', 'realtime', 'levers', 'hardware', 'netns'):
         items = r.get(section, {})
         for key, x in ({'': items}.items() if section == 'netns' else items.items()):

@@ -185,6 +185,18 @@ class PlantSimulator:
         self.forces = np.array(forces, dtype=float)
         self.time = float(time)
 
+    def _end_stops(self, f_total, lengths, l_dot) -> bool:
+        """Add the end stops' spring-damper forces to f_total (in place); True if one acts."""
+        stop = False
+        for i, li in enumerate(lengths):
+            if li > self.l_max:
+                f_total[i] -= self.k_stop * (li - self.l_max) + self.c_stop * max(l_dot[i], 0.0)
+                stop = True
+            elif li < self.l_min:
+                f_total[i] += self.k_stop * (self.l_min - li) - self.c_stop * min(l_dot[i], 0.0)
+                stop = True
+        return stop
+
     def _derivative(self, theta, theta_dot, forces, f_cmd, tau_e):
         ls, _, jt = self.kin._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))
         j = np.array(jt)
@@ -192,16 +204,7 @@ class PlantSimulator:
             forces = self.hold_forces - self.k_hold * (np.array(ls) - self.hold_lengths) \
                 - self.c_hold * (j @ theta_dot)
         f_total = forces.copy()
-        stop = False
-        if self.k_stop > 0.0:
-            l_dot = j @ theta_dot
-            for i, li in enumerate(ls):
-                if li > self.l_max:
-                    f_total[i] -= self.k_stop * (li - self.l_max) + self.c_stop * max(l_dot[i], 0.0)
-                    stop = True
-                elif li < self.l_min:
-                    f_total[i] += self.k_stop * (self.l_min - li) - self.c_stop * min(l_dot[i], 0.0)
-                    stop = True
+        stop = self._end_stops(f_total, ls, j @ theta_dot) if self.k_stop > 0.0 else False
         tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
         m, v, g = self.dynamics.model(theta, theta_dot)
         rhs = tau - v - g - tau_e
@@ -326,15 +329,7 @@ class PlantSimulator:
         l_dot = j @ thd
         h_dot = self.act.derivative(hs, u, ls, l_dot)
         f_total = self.act.rod_force(hs[2], hs[3], l_dot)
-        stop = False
-        if self.k_stop > 0.0:
-            for i, li in enumerate(ls):
-                if li > self.l_max:
-                    f_total[i] -= self.k_stop * (li - self.l_max) + self.c_stop * max(l_dot[i], 0.0)
-                    stop = True
-                elif li < self.l_min:
-                    f_total[i] += self.k_stop * (self.l_min - li) - self.c_stop * min(l_dot[i], 0.0)
-                    stop = True
+        stop = self._end_stops(f_total, ls, l_dot) if self.k_stop > 0.0 else False
         m, v, g = self.dynamics.model(th, thd)
         rhs = j.T @ f_total - v - g - tau_e
         if self._environment:                      # the wall and the friction, as above

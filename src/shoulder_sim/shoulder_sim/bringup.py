@@ -71,6 +71,7 @@ HEARTBEAT_TIMEOUT = 4.0        # [s] wall (16 periods: a loaded 2-core machine c
 # detect. The plant's command_timeout and the controller's input_timeout in lockstep runs:
 LOCKSTEP_WAIT = 10.0           # [s] wall
 RECORDER_DRAIN_TIMEOUT = 10.0  # [s] wall: the recorder's backlog after the plant finished
+FAULT_RECORD_TIME = 1.0        # [s] wall: the recorder goes on after a fault (safe state first)
 EXIT_RECORDING_CUT = 4
 
 
@@ -761,27 +762,62 @@ def make_hardware_safe(monitor: 'Monitor', children: list['Child'], args, fault)
     print(f'bringup: {monitor.deactivate(node_name("plant", args.namespace))}', flush=True)
 
 
-def drain_recorder(monitor: 'Monitor', children: list['Child'], namespace: str) -> str:
-    """Wait (bounded) until the recorder has written what is still queued for it."""
+def keep_recording_after_fault(monitor: 'Monitor', children: list['Child'], fault) -> None:
+    """After a fault (the hardware already safe): let a live recorder go on for
+    FAULT_RECORD_TIME, so that the recording holds the fault and the safe state that followed
+    (the recorder may lag behind the loop by a few hundred ms when the machine is loaded)."""
+    rec = next((c for c in children if c.name == 'recorder'), None)
+    if rec is None or not rec.alive() or getattr(fault, 'child', None) is rec:
+        return
+    monitor.spin_for(FAULT_RECORD_TIME)
+
+
+def drain_recorder(monitor: 'Monitor', children: list['Child'], namespace: str,
+                   plant: dict | None = None) -> str:
+    """Wait (bounded) until the recorder has written what is still queued for it.
+
+    Done when the recorder has counted as many actuator_states and actuator_commands as the
+    plant published and received (`plant`: its final diagnostics values), or, without those
+    figures, when its counts have not moved for 3 heartbeats. The recorder reports its counts
+    in its heartbeat, which its executor queues behind the backlog it is writing: counts that
+    stand still for a while do not prove that the backlog is written, the plant's figures do.
+    """
     if not any(c.name == 'recorder' for c in children):
         return ''
     key = node_name('recorder', namespace)
     data = [contract.resolve(t.name, namespace) for t in contract.TOPICS
             if t.name not in (contract.DIAGNOSTICS, contract.REFERENCE)]
+    targets = {}
+    for topic, field_ in ((contract.ACTUATOR_STATES, 'samples'),
+                          (contract.ACTUATOR_COMMANDS, 'commands')):
+        try:
+            targets[contract.resolve(topic, namespace)] = int(float((plant or {})[field_]))
+        except (KeyError, TypeError, ValueError):
+            targets = {}
+            break
 
-    def total():
+    def counts():
         d = monitor.diag.get(key, {})
-        return sum(int(d.get(f'count {t}', 0)) for t in data)
+        return {t: int(d.get(f'count {t}', 0)) for t in data}
+
+    def reached(c):
+        return bool(targets) and all(c.get(t, 0) >= n for t, n in targets.items())
     deadline = time.monotonic() + RECORDER_DRAIN_TIMEOUT
-    last, since = total(), time.monotonic()
+    c = counts()
+    last, since = sum(c.values()), time.monotonic()
     while time.monotonic() < deadline:
+        if reached(c):
+            return f'recorder: {sum(c.values())} data messages written'
         monitor.spin_for(0.1)
-        now_total = total()
-        if now_total != last:
-            last, since = now_total, time.monotonic()
-        elif time.monotonic() - since > 3 * contract.HEARTBEAT_PERIOD:
+        c = counts()
+        if sum(c.values()) != last:
+            last, since = sum(c.values()), time.monotonic()
+        elif not targets and time.monotonic() - since > 3 * contract.HEARTBEAT_PERIOD:
             return f'recorder: {last} data messages written'
-    return f'recorder still writing after {RECORDER_DRAIN_TIMEOUT:g} s ({last} data messages)'
+    missing = ', '.join(f'{t} {c.get(t, 0)} of {n}' for t, n in targets.items()
+                        if c.get(t, 0) < n)
+    return (f'recorder still writing after {RECORDER_DRAIN_TIMEOUT:g} s ({last} data messages'
+            + (f'; {missing}' if missing else '') + ')')
 
 
 def supervise(monitor, children, args, stop_requested, out, scenario, env, t_wall0) -> int:
@@ -802,6 +838,7 @@ def supervise(monitor, children, args, stop_requested, out, scenario, env, t_wal
             check_children(monitor, children, args.namespace)
         except ChildFault as fault:
             make_hardware_safe(monitor, children, args, fault)
+            keep_recording_after_fault(monitor, children, fault)
             raise
         v = monitor.verdicts.get(getattr(monitor, 'ref_id', None) or '', {})
         if v.get('verdict') == 'refused':
@@ -824,7 +861,7 @@ def supervise(monitor, children, args, stop_requested, out, scenario, env, t_wal
                   f'{d.get("wall_time")} s wall, loop {d.get("loop_rate_hz")} Hz, real-time '
                   f'factor {d.get("real_time_factor")}, latency median '
                   f'{d.get("latency_median_ms")} ms', flush=True)
-            drained = drain_recorder(monitor, children, args.namespace)
+            drained = drain_recorder(monitor, children, args.namespace, d)
             if drained:
                 print(f'bringup: {drained}', flush=True)
             with open(os.path.join(out, 'run.json'), 'w') as f:

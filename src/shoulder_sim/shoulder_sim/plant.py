@@ -50,6 +50,20 @@ HOLD_STEP_BOUND = 1.0     # RK4 step x the largest |eigenvalue| of the held plat
 ACTUATOR_MODELS = hyd.ACTUATOR_MODELS
 
 
+def rk4_step(derivative, th, thd, x, h):
+    """One classical RK4 step of (theta, theta_dot, x) over h; derivative(th, thd, x) returns
+    (theta_dot, theta_ddot, x_dot, end_stop). Returns the new state and the first stage's
+    end-stop flag."""
+    k1 = derivative(th, thd, x)
+    k2 = derivative(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1], x + 0.5 * h * k1[2])
+    k3 = derivative(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1], x + 0.5 * h * k2[2])
+    k4 = derivative(th + h * k3[0], thd + h * k3[1], x + h * k3[2])
+    return (th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+            thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+            x + (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
+            k1[3])
+
+
 class PlantStateError(RuntimeError):
     """The simulated state cannot be integrated further (the state is left unchanged)."""
 
@@ -302,16 +316,9 @@ class PlantSimulator:
         th, thd, f = self.theta, self.theta_dot, f0
         stop_any = False
         for _ in range(substeps):
-            k1 = self._derivative(th, thd, f, f_cmd, tau_e)
-            k2 = self._derivative(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1],
-                                  f + 0.5 * h * k1[2], f_cmd, tau_e)
-            k3 = self._derivative(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1],
-                                  f + 0.5 * h * k2[2], f_cmd, tau_e)
-            k4 = self._derivative(th + h * k3[0], thd + h * k3[1], f + h * k3[2], f_cmd, tau_e)
-            th = th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            f = f + (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            stop_any = stop_any or k1[3]
+            th, thd, f, stop = rk4_step(
+                lambda a, b, c: self._derivative(a, b, c, f_cmd, tau_e), th, thd, f, h)
+            stop_any = stop_any or stop
         if self.tau_f <= 0.0 and not self.holding:
             f = f_cmd.copy()
         return th, thd, f, stop_any
@@ -366,17 +373,9 @@ class PlantSimulator:
                 h = h_d / n
                 total += n
                 for _ in range(n):
-                    k1 = self._hyd_derivative(th, thd, hs, u, tau_e)
-                    k2 = self._hyd_derivative(th + 0.5 * h * k1[0], thd + 0.5 * h * k1[1],
-                                              hs + 0.5 * h * k1[2], u, tau_e)
-                    k3 = self._hyd_derivative(th + 0.5 * h * k2[0], thd + 0.5 * h * k2[1],
-                                              hs + 0.5 * h * k2[2], u, tau_e)
-                    k4 = self._hyd_derivative(th + h * k3[0], thd + h * k3[1], hs + h * k3[2],
-                                              u, tau_e)
-                    th = th + (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-                    thd = thd + (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-                    hs = hs + (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-                    stop_any = stop_any or k1[3]
+                    th, thd, hs, stop = rk4_step(
+                        lambda a, b, c: self._hyd_derivative(a, b, c, u, tau_e), th, thd, hs, h)
+                    stop_any = stop_any or stop
             l_dot = np.array(self.kin.jacobian_theta(th)) @ thd
             f = self.act.rod_force(hs[2], hs[3], l_dot)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError) as exc:

@@ -171,6 +171,14 @@ def make_figures(arrays: dict, scenario, analysis: dict, out_dir: str) -> list[s
         ax.set_ylabel(f'torque about base {BASE_AXES[i]} [N m]')
     grid[0, 0].set_title('generalized, components along theta_x, theta_y, theta_z', fontsize=10)
     grid[0, 1].set_title(f'base frame ({BASE_FRAME}), components x, y, z', fontsize=10)
+    paths.append(save_grid_figure(fig, grid, os.path.join(out_dir, 'external_torque.png')))
+    return paths
+
+
+def save_grid_figure(fig, grid, path: str) -> str:
+    """Finish a grid of time plots (time label on the last row, grid lines, a legend where
+    there is something to label) and write it to path (its directory created); returns path."""
+    import matplotlib.pyplot as plt
     for ax in grid[-1]:
         ax.set_xlabel('time [s]')
     for ax in grid.ravel():
@@ -178,8 +186,7 @@ def make_figures(arrays: dict, scenario, analysis: dict, out_dir: str) -> list[s
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc='best', fontsize=8)
     fig.tight_layout()
-    path = os.path.join(out_dir, 'external_torque.png')
+    os.makedirs(os.path.dirname(path) or '.', exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    paths.append(path)
-    return paths
+    return path

@@ -122,15 +122,6 @@ def make_estimate_figure(arrays: dict, scenario, section: dict, out_dir: str) ->
                 label='estimate - applied')
         ax.set_ylabel(f'difference {a} [N m]')
     grid[0, 1].set_title('estimate - applied (steady window green)', fontsize=9)
-    for ax in grid[-1]:
-        ax.set_xlabel('time [s]')
-    for ax in grid.ravel():
-        ax.grid(True, alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc='best', fontsize=8)
-    fig.tight_layout()
-    os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, FIGURE)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from shoulder_sim.report_figures import save_grid_figure
+    path = save_grid_figure(fig, grid, os.path.join(out_dir, FIGURE))
     return [path]

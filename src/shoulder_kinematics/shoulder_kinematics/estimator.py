@@ -144,20 +144,34 @@ class PlausibleEstimator:
         self.verdict = None           # the LVDT monitor's verdict of the last sample
         if lvdt_fault_isolation:
             from shoulder_kinematics.lvdt_monitor import LvdtMonitor
+            from shoulder_kinematics.dynamics import ShoulderDynamics
             self.kin_any = ShoulderKinematics(wide, max_residual=math.inf)
             self.monitor = LvdtMonitor(self.kin_any, params.length_noise_rms,
                                        params.noise_sigmas, fit_window=lvdt_fit_window,
-                                       isolation_window=lvdt_isolation_window)
+                                       isolation_window=lvdt_isolation_window,
+                                       explain=self._isolability_explainer(
+                                           ShoulderDynamics(wide, self.kin_any)))
             self._mid = 0.5 * (params.length_limits[0] + params.length_limits[1])
             if not (math.isfinite(lvdt_filter_torque_rate) and lvdt_filter_torque_rate >= 0.0):
                 raise ValueError(f'lvdt_filter_torque_rate must be >= 0 and finite, got '
                                  f'{lvdt_filter_torque_rate!r}')
             if lvdt_filter_torque_rate > 0.0:
-                from shoulder_kinematics.dynamics import ShoulderDynamics
                 from shoulder_kinematics.three_length_filter import ThreeLengthFilter
                 self.filter = ThreeLengthFilter(
                     ShoulderDynamics(wide, self.kin_any), params.length_noise_rms,
                     params.force_noise_rms, lvdt_filter_torque_rate, lvdt_filter_torque_step)
+
+    def _isolability_explainer(self, dyn):
+        """The LVDT monitor's `explain`: the bound on separating the closest pair of
+        hypotheses at the estimate's pose (shoulder_kinematics.isolability)."""
+        from shoulder_kinematics.isolability import closest_pair_summary
+        params = self.params
+
+        def explain(theta, residual_rate, period):
+            return closest_pair_summary(self.kin_any.jacobian_theta(theta),
+                                        dyn.mass_matrix(theta), params.length_noise_rms,
+                                        params.force_noise_rms, period, residual_rate)
+        return explain
 
     @property
     def needs_forces(self) -> bool:

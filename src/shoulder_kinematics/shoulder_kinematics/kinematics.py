@@ -49,6 +49,15 @@ class FKResult:
     iterations: int         # Gauss-Newton iterations used (0: closed form only)
 
 
+def left_null_direction(jacobian) -> np.ndarray:
+    """Unit 4-vector n with n^T J = 0 for a 4x3 J: (-1)^i det(J without row i), normalised,
+    sign n[0] >= 0 (ShoulderKinematics.redundant_direction)."""
+    j = np.asarray(jacobian, dtype=float)
+    n = np.array([(-1.0) ** i * np.linalg.det(np.delete(j, i, axis=0)) for i in range(4)])
+    n /= np.linalg.norm(n)
+    return -n if n[0] < 0.0 else n
+
+
 class ShoulderKinematics:
     """Kinematics of one mechanism, built from its ShoulderParameters."""
 
@@ -329,10 +338,7 @@ class ShoulderKinematics:
         Near the least-squares optimum the FK residual l(theta) - l_measured is -(n . e) n for
         a length error e: every single-sensor error e_i moves it along the same n, scaled by
         n_i (shoulder_kinematics.lvdt_monitor)."""
-        j = self.jacobian_theta(theta)
-        n = np.array([(-1.0) ** i * np.linalg.det(np.delete(j, i, axis=0)) for i in range(4)])
-        n /= np.linalg.norm(n)
-        return -n if n[0] < 0.0 else n
+        return left_null_direction(self.jacobian_theta(theta))
 
     def forward_three(self, lengths, exclude: int, theta0, *, max_iterations: int = 20,
                       step_tolerance: float = 1e-11) -> FKResult:

@@ -64,19 +64,18 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   others (replayed from the recording: chi2 per hypothesis within their noise). The
   dynamics (the measured Hall forces and the model) tell two hypotheses apart only by the
   velocity step a wrong one has at the onset: its image c_i v (v the drift rate) needs a
-  momentum change M c_i v that the measured forces do not show, against the Hall noise's
-  torque sigma_F^2 J^T J integrated over the onset (after it every hypothesis moves at a
-  constant rate, dynamically alike). At the contact_release hold pose, for a drift of
-  actuator_3 at 2 mm/s, that impulse is ~10-11 noise sigmas (over 0.1 s) for the hypotheses
-  actuator_2 and actuator_4 (c = -100 mrad/mm on theta_z: rejected by a predict-correct
-  filter per hypothesis, test_lvdt_closed_loop.py) but 1.3 for actuator_1 (c = (4.8, 4.9,
-  -1.0) mrad/mm, mostly along the large inertia of theta_x, theta_y where the Hall noise's
-  torque is large too): actuator_1 and actuator_3 stay alike (the pairs 1/3 and 2/4 are the
-  hard pairs of this geometry). A 5 sigma decision between them needs a drift of about
-  8 mm/s or more at that pose, or force noise 4x lower; the detection time does not matter
-  (the impulse is the same however early the drift is caught). Commanded forces with a
-  force-loop model would predict the force without the Hall noise, but that trusts the
-  force loop, not a sensor; not done.
+  momentum change M c_i v that the measured forces do not show (after the onset every
+  hypothesis moves at a constant rate, dynamically alike). shoulder_kinematics.isolability
+  bounds what any test can make of it, from the noise figures alone: at the contact_release
+  hold pose, actuator_3 drifting at 2 mm/s, the two hypotheses' data are at most d = 3.0
+  sigma apart against actuator_1 (2.8 for the whole linearised problem) and 16.6 / 17.6
+  against actuator_2 / actuator_4; at the stack's false-decision risk (5.7e-7) no test
+  isolates more than 3 % of such drifts (`python -m shoulder_kinematics.isolability`).
+  d grows linearly with v and as sigma_F^(-3/4) sigma_l^(-1/4); the detection time does not
+  matter (the evidence lies within ~20 ms of the onset). Commanded forces with a force-loop
+  model would predict the force without the Hall noise, but that trusts the force loop, not
+  a sensor; not done. The "not isolated" message carries this bound for the closest pair at
+  the estimate's pose and the residual's fitted rate (`explain`, from the estimator).
 * detected, not isolated (-> safe state): an offset step in one sensor is detected at once,
   but kinematics alone (one sample) cannot say which sensor jumped; the time history isolates
   it only when the platform's own motion over the window is that smooth. So: a drift or step
@@ -131,7 +130,7 @@ class LvdtMonitor:
 
     def __init__(self, kinematics, noise_rms: float, sigmas: float, *,
                  fit_window: float = 0.2, isolation_window: float = 0.1,
-                 frozen_samples: int = 20, max_degree: int = 2):
+                 frozen_samples: int = 20, max_degree: int = 2, explain=None):
         for name, v in (('noise_rms', noise_rms), ('sigmas', sigmas),
                         ('fit_window', fit_window),
                         ('isolation_window', isolation_window)):
@@ -149,6 +148,9 @@ class LvdtMonitor:
         self.max_degree = int(max_degree)
         self.fit_window = float(fit_window)
         self.isolation_window = float(isolation_window)
+        # explain(theta, residual_rate, period) -> str: why a drift is not isolable (the
+        # bound of shoulder_kinematics.isolability), added to the "not isolated" message
+        self.explain = explain
         self.history = self.fit_window
         self.reset()
 
@@ -245,11 +247,30 @@ class LvdtMonitor:
                             f'{abs(self.detected_s) * 1e6:.0f} um > {self.threshold * 1e6:.0f} um) but not '
                             f'isolated within {self.isolation_window:g} s'
                             + (f' (chi2 per hypothesis {np.round(self.last_chi2, 1).tolist()})'
-                               if self.last_chi2 is not None else ''))
+                               if self.last_chi2 is not None else '')
+                            + self._explanation(theta))
             return MonitorVerdict(NOT_ISOLATED, s, message=self.message, newly=True)
         return MonitorVerdict(SUSPECT, s, newly=t == self.detected_at,
                               message=f'LVDT inconsistency detected at t = {self.detected_at:.3f} s '
                                       f'(|n.e| = {abs(s) * 1e6:.0f} um), isolating')
+
+    def _explanation(self, theta) -> str:
+        """'; <why>' when the residual grows like a drift since the detection (its fitted
+        slope beyond k of its standard errors) and an `explain` is given, else ''."""
+        if self.explain is None:
+            return ''
+        w = [x for x in self.buf if x.t >= self.detected_at - 1e-12]
+        if len(w) < 12:
+            return ''
+        ts = np.array([x.t for x in w])
+        ss = np.array([x.s for x in w])
+        tc = ts - ts.mean()
+        slope = float(tc @ (ss - ss.mean()) / (tc @ tc))
+        se = self.sigma / math.sqrt(float(tc @ tc))       # LVDT noise on s: sigma_l per sample
+        if abs(slope) <= self.k * se:
+            return ''
+        period = float(np.median(np.diff(ts)))
+        return '; ' + self.explain(theta, slope, period)
 
     # ------------------------------------------------------------------ isolation
     def _isolate(self, t):

@@ -24,7 +24,7 @@ import yaml
 
 from shoulder_description import load_parameters
 from shoulder_impedance.controller import ImpedanceController, target_from_parameters
-from shoulder_kinematics import contract
+from shoulder_kinematics import contract, isolability
 from shoulder_kinematics.dynamics import ShoulderDynamics
 from shoulder_kinematics.estimator import LvdtFaultError, PlausibleEstimator
 from shoulder_kinematics.kinematics import ShoulderKinematics
@@ -184,3 +184,31 @@ def test_drift_in_closed_loop_the_dynamics_split_the_hypotheses_in_two_pairs(tmp
     assert sums[2] <= bound, sums                  # the truth: noise alone
     assert sums[0] <= bound, sums                  # actuator_1: alike (not isolable)
     assert sums[1] > bound and sums[3] > bound, sums
+
+
+def test_drift_not_isolated_says_how_far_any_test_could_tell_the_closest_pair_apart(tmp_path):
+    """lvdt_drift's case shortened (actuator_3, 2 mm/s from 1.3 s, platform held, the node's
+    0.1 s isolation window): detected, not isolated, and the reason carries the bound of
+    shoulder_kinematics.isolability for the closest pair at the estimate's pose and the
+    residual's fitted rate: actuator_1 / actuator_3. Its figure agrees with the bound at the
+    truth's pose and the true rate n_3 v within the fitted slope's error (5 standard errors of
+    a line through 100 samples of sigma_l noise: below 3 %) and the pose's (the four-length
+    estimate is off by the fault's image, a few mrad: d changes by well under 1 %)."""
+    onset, rate = 1.3, 0.002
+    rows, est, exc = closed_loop(tmp_path, _tree(
+        {'actuator': 'actuator_3', 'kind': 'drift', 'start': onset, 'rate': rate}, 1.8,
+        pulse=None))
+    assert exc is not None and 'not isolated' in str(exc), exc
+    msg = str(exc)
+    assert 'no test on these sensors separates actuator_1 from actuator_3 by more than' in msg, msg
+    d_said = float(msg.split('by more than ')[1].split(' sigma')[0])
+    params = load_parameters()
+    kin = ShoulderKinematics(params)
+    dyn = ShoulderDynamics(params, kin)
+    th = rows[-1]['true']
+    n = kin.redundant_direction(th)
+    d_true = isolability.separation_bound(kin.jacobian_theta(th), dyn.mass_matrix(th),
+                                          params.length_noise_rms, params.force_noise_rms, DT,
+                                          2, 0, n[2] * rate)
+    assert d_said == pytest.approx(d_true, rel=0.04), (d_said, d_true)
+    assert d_said < isolability.normal_quantile(1.0 - isolability.FALSE_ISOLATION), d_said

@@ -151,6 +151,9 @@ def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs,
                and 'not isolated' in s['message']]
     assert est_err, [s['message'] for s in statuses if s['name'].endswith('fk_estimator')][-5:]
     assert not [s for s in statuses if 'excluded' in s['message']]
+    # the reason: the bound of shoulder_kinematics.isolability on the closest pair
+    assert 'no test on these sensors separates actuator_1 from actuator_3' in \
+        est_err[0]['message'], est_err[0]['message']
     t_err = est_err[0]['stamp_ns'] * 1e-9
     assert FREEZE < t_err <= FREEZE + 0.2 + 0.1 + 1e-6     # detection + isolation window
     assert a['platform_state']['t'][-1] < t_err + 1e-6       # nothing estimated after it

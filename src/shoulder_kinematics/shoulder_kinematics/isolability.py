@@ -1,0 +1,294 @@
+"""How well any test can tell which LVDT drifts: an upper bound from the noise figures (ROS-free).
+
+The LVDT monitor (shoulder_kinematics.lvdt_monitor) detects an inconsistent set of four
+lengths at once, but which sensor is wrong is decided by what else is known: the dynamics
+with the measured Hall-effect forces. This module bounds what that knowledge can give for a
+drift, so that "not isolable" is a computed statement, not a shortfall of one test.
+
+Two hypotheses, "sensor k drifts" (the truth) and "sensor i drifts". Under i the platform
+would have moved along the three-length solution without i, theta_-i = theta + c f (f the
+fault on k, c = d theta_-i / d f_k the fault's image: J_-i c = e_k restricted to the used
+rows, J = dl/dtheta). Both explain the four readings alike (one redundancy: the residual is
+the same); they differ only in the motion, by c f(t) along the unit direction u = c / |c|
+(the one direction the two sensors other than i and k do not see). For a drift, f = v (t - t0)
+for t > t0: a kink, a velocity step dv = |c| v, whose acceleration (an impulse) the measured
+forces must show under i and do not under k. Coordinates alpha along u:
+
+* the motion the forces predict carries the Hall noise as acceleration noise, per sample
+  (period dt) of covariance Q = sigma_F^2 M^-1 J^T J M^-1 (E[n_F n_F^T] = sigma_F^2 I, the
+  description's `sensors.force_noise_rms`); along u, given the other two coordinates exactly
+  (more than any test knows), of variance 1 / (u^T Q^-1 u): a white acceleration of power
+  spectral density q = dt / (u^T Q^-1 u);
+* alpha is read by the sensors i and k (the others have J_j u = 0), with LVDT noise sigma_l
+  (`sensors.length_noise_rms`) each; knowing the fault on the other one exactly (again more
+  than any test knows), alpha is read with variance sigma_l^2 / (a_i^2 + a_k^2), a_j = J_j u:
+  a white noise of spectral density r = sigma_l^2 dt / (a_i^2 + a_k^2).
+
+The two hypotheses' data then differ by the ramp dv (t - t0)+ in noise of spectrum
+r + q / w^4 (white reading noise plus the twice-integrated acceleration noise). Their
+Mahalanobis distance over unlimited data on both sides of the onset (known t0, v and
+external torque: each only helps) is
+
+    d^2 = dv^2 / (2 pi) * integral dw / (r w^4 + q) = dv^2 / (2 sqrt(2) r^(1/4) q^(3/4))
+
+(integral of 1 / (r w^4 + q) over the real line: pi / (sqrt(2) r^(1/4) q^(3/4))). Almost all
+of it is collected within a few 1 / w_c of the onset, w_c = (q / r)^(1/4) (at the
+contact_release hold pose about 150 rad/s: 20 ms), so an earlier detection or a longer
+isolation window does not add to it. d is symmetric in (k, i) once the rate is given as the
+rate of the redundant residual s = n . e, ds/dt = n_k v (test_isolability.py).
+
+What d allows: the log-likelihood ratio of the two hypotheses is N(+-d^2/2, d^2). The best
+test (Neyman-Pearson) that names k when i is true with probability at most P (the stack's
+5 sigma convention: P = 5.7e-7, two-sided) names k when k is true with probability at most
+Phi(d - z), z = Phi^-1(1 - P) = 4.86. At the contact_release hold pose, actuator_3 drifting at
+2 mm/s: d = 3.0 against actuator_1 (Phi(-1.84): at most 3 % of such drifts can be isolated
+at that risk), 16.6 and 17.6 against actuator_2 and actuator_4. A bound, so that a test
+that does not reach it is not shown to be bad; what it shows is that no test on these
+sensors and this model isolates that drift reliably.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from shoulder_kinematics.contract import ACTUATOR_NAMES
+from shoulder_kinematics.kinematics import ShoulderKinematics, left_null_direction
+
+FALSE_ISOLATION = 5.733e-7      # two-sided 5 sigma (plausibility.noise_sigmas' convention)
+
+
+def normal_cdf(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+def normal_quantile(p: float) -> float:
+    """x with Phi(x) = p, by bisection on erfc (no scipy at run time)."""
+    if not 0.0 < p < 1.0:
+        raise ValueError(f'p must be in (0, 1), got {p!r}')
+    lo, hi = -40.0, 40.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if normal_cdf(mid) < p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def fault_image(jacobian, faulty: int, assumed: int) -> np.ndarray:
+    """c = d theta_-assumed / d f: how a unit fault on sensor `faulty` moves the three-length
+    solution that leaves out sensor `assumed` (0-based; zero when they are the same)."""
+    j = np.asarray(jacobian, dtype=float)
+    use = [m for m in range(4) if m != assumed]
+    e = np.zeros(4)
+    e[faulty] = 1.0
+    return np.linalg.solve(j[use], e[use])
+
+
+def spectral_densities(jacobian, mass_matrix, length_noise_rms: float, force_noise_rms: float,
+                       period: float, faulty: int, assumed: int) -> tuple[np.ndarray, float, float]:
+    """(u, r, q): the direction in which the two hypotheses' motions differ, the reading
+    noise's and the acceleration noise's spectral densities along it (module docstring)."""
+    j = np.asarray(jacobian, dtype=float)
+    c = fault_image(j, faulty, assumed)
+    u = c / np.linalg.norm(c)
+    minv = np.linalg.inv(np.asarray(mass_matrix, dtype=float))
+    qa = force_noise_rms ** 2 * minv @ j.T @ j @ minv
+    q = period / float(u @ np.linalg.solve(qa, u))
+    a = j[[assumed, faulty]] @ u
+    r = length_noise_rms ** 2 * period / float(a @ a)
+    return u, r, q
+
+
+def separation_bound(jacobian, mass_matrix, length_noise_rms: float, force_noise_rms: float,
+                     period: float, faulty: int, assumed: int, residual_rate: float) -> float:
+    """Upper bound on the Mahalanobis distance d between "sensor `faulty` drifts" and "sensor
+    `assumed` drifts", for a drift whose redundant residual s = n . e grows at
+    `residual_rate` [m/s] (the drift rate v on sensor k is residual_rate / n_k)."""
+    if faulty == assumed:
+        return 0.0
+    j = np.asarray(jacobian, dtype=float)
+    for name, v in (('length_noise_rms', length_noise_rms), ('force_noise_rms', force_noise_rms),
+                    ('period', period)):
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f'{name} must be positive and finite, got {v!r}')
+    n = left_null_direction(j)
+    rate = abs(float(residual_rate)) / abs(n[faulty])
+    c = fault_image(j, faulty, assumed)
+    _, r, q = spectral_densities(j, mass_matrix, length_noise_rms, force_noise_rms, period,
+                                 faulty, assumed)
+    dv = float(np.linalg.norm(c)) * rate
+    return math.sqrt(dv * dv / (2.0 * math.sqrt(2.0) * r ** 0.25 * q ** 0.75))
+
+
+def best_isolation_probability(d: float, false_isolation: float = FALSE_ISOLATION) -> float:
+    """The most often any test can name the right sensor while it names the wrong one with
+    probability at most `false_isolation`: Phi(d - z) (module docstring)."""
+    return normal_cdf(d - normal_quantile(1.0 - false_isolation))
+
+
+def bounds_table(jacobian, mass_matrix, length_noise_rms: float, force_noise_rms: float,
+                 period: float, faulty: int, rate: float) -> list[tuple[int, float, float]]:
+    """(assumed, d, best isolation probability) for every other sensor, sensor `faulty`
+    drifting at `rate` [m/s]."""
+    n = left_null_direction(np.asarray(jacobian, dtype=float))
+    rows = []
+    for i in range(4):
+        if i == faulty:
+            continue
+        d = separation_bound(jacobian, mass_matrix, length_noise_rms, force_noise_rms, period,
+                             faulty, i, rate * n[faulty])
+        rows.append((i, d, best_isolation_probability(d)))
+    return rows
+
+
+def closest_pair_summary(jacobian, mass_matrix, length_noise_rms: float,
+                         force_noise_rms: float, period: float, residual_rate: float) -> str:
+    """One line for a log: the pair of sensors hardest to tell apart for a drift whose
+    residual grows at `residual_rate`, with its bound."""
+    best = None
+    for k in range(4):
+        for i in range(k + 1, 4):
+            d = separation_bound(jacobian, mass_matrix, length_noise_rms, force_noise_rms,
+                                 period, k, i, residual_rate)
+            if best is None or d < best[0]:
+                best = (d, k, i)
+    d, k, i = best
+    return (f'for a drift at this pose and rate (|ds/dt| = {abs(residual_rate) * 1e3:.2f} mm/s) '
+            f'no test on these sensors separates {ACTUATOR_NAMES[k]} from {ACTUATOR_NAMES[i]} '
+            f'by more than {d:.1f} sigma: at a false-isolation risk of {FALSE_ISOLATION:.1e} '
+            f'at most {100.0 * best_isolation_probability(d):.1f} % of such drifts are isolable')
+
+
+def linearized_separation(jacobian, mass_matrix, length_noise_rms: float,
+                          force_noise_rms: float, period: float, faulty: int, assumed: int,
+                          residual_rate: float, before: float = 0.3,
+                          after: float = 0.3) -> float:
+    """d of the whole linearised problem, sampled at `period` over [t0 - before, t0 + after],
+    from its definition (no conditioning, no spectral limit): the four readings
+    y = J theta + w (E[w w^T] = sigma_l^2 I) of a motion theta driven by the Hall noise's
+    acceleration (covariance Q per sample, held over the period: the three-length filter's
+    model), with the fault on `faulty` under one hypothesis and the same residual on
+    `assumed` under the other. A Kalman filter on that noise model (diffuse start) whitens
+    the difference of the two hypotheses' means; d^2 is the sum of its squared normalised
+    innovations. It must not exceed separation_bound (test_isolability.py)."""
+    if faulty == assumed:
+        return 0.0
+    j = np.asarray(jacobian, dtype=float)
+    gains = _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period,
+                       int(round(before / period)) + int(round(after / period)) + 1)
+    diff = _hypothesis_difference(j, faulty, assumed, residual_rate, period, before, after)
+    w = _whiten(gains, diff[None, :, :])[0]
+    return math.sqrt(float(np.sum(w[WARMUP:] ** 2)))
+
+
+WARMUP = 3      # samples that fix the diffuse start (theta, theta_dot: 6 unknowns, 4 readings each)
+
+
+def _hypothesis_difference(j, faulty, assumed, residual_rate, period, before, after):
+    """(N, 4): the mean readings under "faulty drifts" minus those under "assumed drifts"
+    (the same redundant residual: n . difference = 0, so the difference is J times a motion)."""
+    n = left_null_direction(j)
+    ts = np.arange(-int(round(before / period)), int(round(after / period)) + 1) * period
+    s = residual_rate * np.maximum(ts, 0.0)            # the residual's growth n . e
+    diff = np.zeros((ts.size, 4))
+    diff[:, faulty] += s / n[faulty]
+    diff[:, assumed] -= s / n[assumed]
+    return diff
+
+
+def _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period, samples):
+    """The Kalman filter's data-independent sequence (predicted-state map, gain, innovation
+    Cholesky factor) of the noise model in linearized_separation."""
+    minv = np.linalg.inv(np.asarray(mass_matrix, dtype=float))
+    qa = force_noise_rms ** 2 * minv @ j.T @ j @ minv
+    f = np.block([[np.eye(3), period * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    g = np.vstack([0.5 * period * period * np.eye(3), period * np.eye(3)])
+    qd = g @ qa @ g.T
+    h = np.hstack([j, np.zeros((4, 3))])
+    r = length_noise_rms ** 2 * np.eye(4)
+    p = np.eye(6) * 1e-2                # diffuse: 0.1 rad, 0.1 rad/s (the data fix both)
+    out = []
+    for _ in range(samples):
+        p = f @ p @ f.T + qd
+        sv = h @ p @ h.T + r
+        sv = 0.5 * (sv + sv.T)
+        k = np.linalg.solve(sv, h @ p).T
+        a = np.eye(6) - k @ h
+        p = a @ p @ a.T + k @ r @ k.T                   # Joseph form: stays positive definite
+        p = 0.5 * (p + p.T)
+        out.append((k, np.linalg.cholesky(sv)))
+    return f, h, out
+
+
+def _whiten(gains, data):
+    """Normalised innovations (runs, N, 4) of data (runs, N, 4) under the noise model."""
+    f, h, seq = gains
+    x = np.zeros((data.shape[0], 6))
+    w = np.empty_like(data)
+    for m, (k, chol) in enumerate(seq):
+        x = x @ f.T
+        e = data[:, m, :] - x @ h.T
+        w[:, m, :] = np.linalg.solve(chol, e.T).T
+        x = x + e @ k.T
+    return w
+
+
+def main(argv=None) -> int:
+    from shoulder_description import load_parameters
+    from shoulder_kinematics.dynamics import ShoulderDynamics
+
+    ap = argparse.ArgumentParser(
+        prog='python -m shoulder_kinematics.isolability',
+        description='Upper bound on how well any test can isolate a drifting LVDT from the '
+                    'others, at one pose, from the description\'s noise figures.')
+    ap.add_argument('--pose', type=float, nargs=3, default=[0.3, -0.2, 0.25],
+                    metavar=('TX', 'TY', 'TZ'),
+                    help='orientation [rad] (default: the contact_release hold pose)')
+    ap.add_argument('--sensor', default='actuator_3', choices=list(ACTUATOR_NAMES),
+                    help='the drifting LVDT (default actuator_3, as in lvdt_drift)')
+    ap.add_argument('--rate', type=float, nargs='+', default=[0.002, 0.004, 0.008],
+                    help='drift rates [m/s] (default 0.002 0.004 0.008)')
+    ap.add_argument('--control-rate', type=float, default=1000.0,
+                    help='sample rate [Hz] (default 1000)')
+    ap.add_argument('--params', default=None, help='description YAML (default: the installed one)')
+    a = ap.parse_args(argv)
+    if not (math.isfinite(a.control_rate) and a.control_rate > 0.0):
+        ap.error(f'--control-rate must be positive, got {a.control_rate}')
+    if any(not (math.isfinite(v) and v > 0.0) for v in a.rate):
+        ap.error(f'--rate values must be positive, got {a.rate}')
+    params = load_parameters(a.params)
+    kin = ShoulderKinematics(params)
+    dyn = ShoulderDynamics(params, kin)
+    th = np.array(a.pose)
+    if not kin.in_workspace(th):
+        ap.error(f'--pose {a.pose} is outside the workspace')
+    j, m = kin.jacobian_theta(th), dyn.mass_matrix(th)
+    k = ACTUATOR_NAMES.index(a.sensor)
+    period = 1.0 / a.control_rate
+    z = normal_quantile(1.0 - FALSE_ISOLATION)
+    print(f'pose {a.pose} rad, {a.sensor} drifting; sigma_l = {params.length_noise_rms:g} m, '
+          f'sigma_F = {params.force_noise_rms:g} N, {a.control_rate:g} Hz; false-isolation risk '
+          f'{FALSE_ISOLATION:.1e} (z = {z:.2f})')
+    print('d bound: closed form (spectral, conditioned); d linearised: the whole linearised '
+          'problem over t0 +- 0.3 s (known onset and rate); isolable at most: Phi(d linearised - z)')
+    print(f'{"rate mm/s":>9}  {"other":>10}  {"|c| mrad/mm":>11}  {"w_c rad/s":>9}  '
+          f'{"d bound":>7}  {"d linearised":>12}  {"isolable at most":>16}')
+    sl, sf = params.length_noise_rms, params.force_noise_rms
+    n = left_null_direction(j)
+    for v in a.rate:
+        for i, d, _ in bounds_table(j, m, sl, sf, period, k, v):
+            _, r, q = spectral_densities(j, m, sl, sf, period, k, i)
+            c = np.linalg.norm(fault_image(j, k, i))
+            exact = linearized_separation(j, m, sl, sf, period, k, i, v * n[k])
+            pbest = best_isolation_probability(exact)
+            print(f'{v * 1e3:9.2f}  {ACTUATOR_NAMES[i]:>10}  {c:11.2f}  {(q / r) ** 0.25:9.0f}  '
+                  f'{d:7.2f}  {exact:12.2f}  {100.0 * pbest:15.2f}%')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -512,7 +512,8 @@ class ImpedanceControllerNode(Node):
         values.update(self.gains)
         values.update({'gains_ramping': self.controller._ramp is not None,
                        'residual_filter_hz': self.controller.residual_filter_hz,
-                       'control_rate_hz': self.rate_hz})
+                       'control_rate_hz': self.rate_hz,
+                       ri.MATCHED_KEY: ri.endpoint_matches(self)})
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(

@@ -456,6 +456,7 @@ class FkEstimatorNode(Node):
              'last_residual_m': f'{self.last_residual:.3e}',
              'max_residual_m': f'{self.max_residual_seen:.3e}',
              'last_stamp': self.last_stamp, **self._torque_diag_values(),
+             ri.MATCHED_KEY: ri.endpoint_matches(self),
              **({'lvdt_excluded': contract.ACTUATOR_NAMES[self.estimator.excluded()]
                  if self.estimator.excluded() is not None else '',
                  'lvdt_state': self.estimator.monitor.state}

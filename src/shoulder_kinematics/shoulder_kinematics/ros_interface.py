@@ -46,6 +46,35 @@ def diagnostic_status(name: str, level: int, message: str, values: dict, hardwar
     return st
 
 
+MATCHED_KEY = 'matched'          # the /diagnostics value of endpoint_matches
+_UNREPORTED = ('/rosout', '/parameter_events', '/diagnostics')
+
+
+def endpoint_matches(node) -> str:
+    """The node's data endpoints with what DDS has matched to each, for its /diagnostics:
+    'pub:<topic>=<matched subscriptions>;sub:<topic>=<matched publishers>;...'. The graph
+    (count_publishers, count_subscribers) can list an endpoint before the endpoints are
+    matched, and a sample published in between is lost (volatile QoS): bringup starts the
+    simulation only once these counts are complete (shoulder_sim.bringup)."""
+    items = [f'pub:{p.topic_name}={p.get_subscription_count()}' for p in node.publishers
+             if p.topic_name not in _UNREPORTED]
+    items += [f'sub:{s.topic_name}={s.get_publisher_count()}' for s in node.subscriptions
+              if s.topic_name not in _UNREPORTED]
+    return ';'.join(sorted(items))
+
+
+def parse_endpoint_matches(text: str) -> list[tuple[str, str, int]]:
+    """(kind 'pub' | 'sub', topic, matched count) of an endpoint_matches value."""
+    out = []
+    for item in filter(None, text.split(';')):
+        kind, _, rest = item.partition(':')
+        topic, _, count = rest.rpartition('=')
+        if kind not in ('pub', 'sub') or not topic or not count.isdigit():
+            raise ValueError(f'not an endpoint_matches item: {item!r}')
+        out.append((kind, topic, int(count)))
+    return out
+
+
 def float_range(lo: float, hi: float, step: float = 0.0):
     from rcl_interfaces.msg import FloatingPointRange
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=float(step))]

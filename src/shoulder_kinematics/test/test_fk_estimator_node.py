@@ -264,3 +264,22 @@ def test_bad_samples_are_rejected_and_counted(ros_graph, kin):
     assert d['_level'] == 1                     # WARN
     assert 'rejected' in d['_message']
     assert h.proc.alive()
+
+
+def test_diagnostics_report_what_dds_matched(ros_graph):
+    """`matched` in /diagnostics (ros_interface.endpoint_matches): the node's data endpoints
+    with the matched counts DDS gives it, which bringup waits on before sample 0. Here the
+    test's publisher of actuator_states and its subscriptions of platform_state and
+    platform_pose are the other ends: each is matched once."""
+    h = FkHarness(ros_graph)
+    ns = '/shoulder'
+
+    def complete(d):
+        got = {(k, t): c for k, t, c in ri.parse_endpoint_matches(d.get(ri.MATCHED_KEY, ''))}
+        return (got.get(('sub', f'{ns}/{contract.ACTUATOR_STATES}')) == 1
+                and got.get(('pub', f'{ns}/{contract.PLATFORM_STATE}')) == 1
+                and got.get(('pub', f'{ns}/{contract.PLATFORM_POSE}')) == 1)
+    d = h.diag.wait_for(STATUS, complete, what='matched counts of the test endpoints')
+    kinds = {k for k, _, _ in ri.parse_endpoint_matches(d[ri.MATCHED_KEY])}
+    assert kinds == {'pub', 'sub'}
+    assert '/rosout' not in d[ri.MATCHED_KEY] and '/diagnostics' not in d[ri.MATCHED_KEY]

@@ -102,3 +102,20 @@ def test_throttled_log_one_line_per_call_site_and_period():
     assert node.logger.lines[-1] == ('warn', 'a (4 more like it in the last 1.2 s)')
     t.warn('c')              # a third call site logs at once
     assert node.logger.lines[-1] == ('warn', 'c')
+
+
+def test_endpoint_matches_round_trip_and_bad_items():
+    from types import SimpleNamespace as NS
+    from shoulder_kinematics import ros_interface as ri
+    pub = NS(topic_name='/shoulder/platform_state', get_subscription_count=lambda: 2)
+    rosout = NS(topic_name='/rosout', get_subscription_count=lambda: 1)
+    sub = NS(topic_name='/shoulder/actuator_states', get_publisher_count=lambda: 1)
+    node = NS(publishers=[pub, rosout], subscriptions=[sub])
+    text = ri.endpoint_matches(node)
+    assert text == 'pub:/shoulder/platform_state=2;sub:/shoulder/actuator_states=1'
+    assert ri.parse_endpoint_matches(text) == [('pub', '/shoulder/platform_state', 2),
+                                               ('sub', '/shoulder/actuator_states', 1)]
+    assert ri.parse_endpoint_matches('') == []
+    for bad in ('get:/a=1', 'pub:/a=x', 'pub:=1', 'pub/a=1'):
+        with pytest.raises(ValueError):
+            ri.parse_endpoint_matches(bad)

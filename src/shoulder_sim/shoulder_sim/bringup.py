@@ -368,7 +368,8 @@ def parse_args(argv):
                          '(parameter cpu_affinity; needs 2 CPUs)')
     ap.add_argument('--no-report', action='store_true', help='do not write figures and summary')
     ap.add_argument('--connect-timeout', type=float, default=30.0,
-                    help='wall seconds to wait for the graph to connect')
+                    help='wall seconds to wait for the graph to connect, and again for its '
+                         'endpoints to be matched')
     ap.add_argument('--wall-timeout', type=float, default=0.0,
                     help='give up after this many wall seconds (0: no limit)')
     ap.add_argument('--heartbeat-timeout', type=float, default=HEARTBEAT_TIMEOUT,
@@ -496,6 +497,36 @@ class Monitor:
                 out.append(f'{name}: {np_}/{pubs} publishers')
             if ns_ < subs:
                 out.append(f'{name}: {ns_}/{subs} subscribers')
+        return out
+
+    def unmatched_endpoints(self, expect: dict[str, tuple[int, int]],
+                            nodes: list[str]) -> list[str]:
+        """What DDS has not matched yet, from the endpoint counts each started node reports
+        in its /diagnostics (ros_interface.endpoint_matches) and bringup's own reference
+        publisher: a publisher of an expected topic must be matched to as many subscriptions
+        as expected, a subscription to as many publishers. The graph lists endpoints before
+        they are matched; a lockstep sample published in between is lost and the loop would
+        wait for it for ever (until the plant's command timeout)."""
+        ri = self.ri
+        resolved = {self.node.resolve_topic_name(t): v for t, v in expect.items()}
+        out = []
+        for n in nodes:
+            d = self.diag.get(n)
+            if d is None or ri.MATCHED_KEY not in d:
+                out.append(f'{n}: no endpoint report yet')
+                continue
+            for kind, topic, count in ri.parse_endpoint_matches(d[ri.MATCHED_KEY]):
+                if topic not in resolved:
+                    continue
+                pubs, subs = resolved[topic]
+                need = subs if kind == 'pub' else pubs
+                if count < need:
+                    out.append(f'{n}: {topic} {"subscriptions" if kind == "pub" else "publishers"} '
+                               f'matched {count}/{need}')
+        ref = self.node.resolve_topic_name(contract.REFERENCE)
+        if ref in resolved and self.pub_ref.get_subscription_count() < resolved[ref][1]:
+            out.append(f'bringup: {ref} subscriptions matched '
+                       f'{self.pub_ref.get_subscription_count()}/{resolved[ref][1]}')
         return out
 
     def send_reference(self, scenario) -> str:
@@ -656,19 +687,26 @@ def run(argv=None) -> int:
             print('bringup: hardware mode: waiting for a driver publishing '
                   f'{contract.resolve(contract.ACTUATOR_STATES, args.namespace)} and '
                   f'{contract.resolve(contract.EXTERNAL_TORQUE, args.namespace)}', flush=True)
-        deadline = time.monotonic() + args.connect_timeout
-        missing = ['(not checked yet)']
-        while missing:
-            check_children(monitor, children, args.namespace)
-            if stop_requested:
-                raise KeyboardInterrupt
-            if time.monotonic() > deadline and not args.no_plant:
-                raise BringupError('graph did not connect within '
-                                   f'{args.connect_timeout:g} s: ' + '; '.join(missing))
-            monitor.spin_for(0.1)
-            missing = monitor.missing_connections(expect)
-        monitor.spin_for(0.5)    # endpoint matching trails the graph information slightly
-        print('bringup: graph connected', flush=True)
+        # first the graph (every expected endpoint listed), then what DDS matched (it trails
+        # the graph): every started node's own counts; each phase within --connect-timeout
+        # (the graph without a limit in hardware mode: bringup waits for a driver)
+        started = [node_name(n, args.namespace) for c in children for n in c.node_names]
+        phases = [('graph did not connect', monitor.missing_connections, not args.no_plant),
+                  ('endpoints not matched', lambda e: monitor.unmatched_endpoints(e, started),
+                   True)]
+        for what, find_missing, limited in phases:
+            deadline = time.monotonic() + args.connect_timeout
+            missing = ['(not checked yet)']
+            while missing:
+                check_children(monitor, children, args.namespace)
+                if stop_requested:
+                    raise KeyboardInterrupt
+                if limited and time.monotonic() > deadline:
+                    raise BringupError(f'{what} within {args.connect_timeout:g} s: '
+                                       + '; '.join(missing))
+                monitor.spin_for(0.05)
+                missing = find_missing(expect)
+        print('bringup: graph connected (every endpoint matched)', flush=True)
         monitor.heartbeat = HeartbeatMonitor(args.heartbeat_timeout)
         now = time.monotonic()
         for c in children:

@@ -209,7 +209,7 @@ class FaultInjector(Node):
             f'{self.get_namespace().rstrip("/")}/fault_injector',
             DiagnosticStatus.WARN if on else DiagnosticStatus.OK,
             f'{"injecting" if on else "idle"}: {self.mode} {self.fault if self.mode == "relay" else ""}',
-            dict(self.counts))]
+            dict(self.counts) | {ri.MATCHED_KEY: ri.endpoint_matches(self)})]
         self.pub_diag.publish(arr)
 
 

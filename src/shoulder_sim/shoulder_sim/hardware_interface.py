@@ -533,6 +533,7 @@ class HardwareInterface(LifecycleNode):
             'hardware_error': self.hardware_error,
         })
         values.update(self.hardware_values())
+        values[ri.MATCHED_KEY] = ri.endpoint_matches(self)
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ri.diagnostic_status(

@@ -212,6 +212,7 @@ class RecorderNode(Node):
         values['messages'] = sum(counts.values())
         values['output_path'] = self.output_path
         values['recording_cut'] = bool(self.cut_reason)
+        values[ri.MATCHED_KEY] = ri.endpoint_matches(self)
         if self.cut_reason:
             values['cut_at'] = f'{self.cut_at:.6f}'
         level = 2 if self.cut_reason else 0          # DiagnosticStatus ERROR / OK

@@ -333,7 +333,8 @@ def hardware_run(workdir: str, name: str, flags: list[str], duration: float,
                             last = {kv.key: kv.value for kv in st.values}
         if last is None:
             return {'error': f'{name}: no driver diagnostics in the recording'}
-        d = {k: _number(json_number(v)) for k, v in last.items()}
+        from shoulder_sim.bringup import json_value
+        d = {k: _number(json_value(v)) for k, v in last.items()}
         d = {k: v for k, v in d.items() if v is not None}
         d['wall_time'] = None
         return plant_figures({**d, 'steps': d.get('samples')}) | {'cpu_share': shares}
@@ -344,15 +345,9 @@ def hardware_run(workdir: str, name: str, flags: list[str], duration: float,
         lock.close()
 
 
-def json_number(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return None
-
-
 def _number(v):
-    return float(v) if isinstance(v, (int, float)) else None
+    """A number as float; anything else (bool, str, None) as None."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
 def plant_figures(p: dict) -> dict:

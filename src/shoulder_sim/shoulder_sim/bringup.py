@@ -673,7 +673,6 @@ def run(argv=None) -> int:
             except scheduling.SchedulingError as exc:
                 raise BringupError(f'--rt-priority {args.rt_priority}: {exc}') from None
             print(f'bringup: supervisor at {sup.describe()}', flush=True)
-        ri = monitor.ri
         rec = 0 if args.no_record else 1       # the recorder subscribes to every topic
         expect = {contract.ACTUATOR_STATES: (1, 2 + rec), contract.PLATFORM_STATE: (1, 1 + rec),
                   contract.ACTUATOR_COMMANDS: (1, 1 + rec), contract.EXTERNAL_TORQUE: (1, 1 + rec),
@@ -712,7 +711,6 @@ def run(argv=None) -> int:
         for c in children:
             for n in c.node_names:
                 monitor.heartbeat.start(node_name(n, args.namespace), now)
-        ctl = node_name('impedance_controller', args.namespace)
         if args.no_plant and not args.send_reference:
             print('bringup: hardware mode: no reference sent (--send-reference sends the '
                   "scenario's); the controller holds the pose it sees first and waits for a "

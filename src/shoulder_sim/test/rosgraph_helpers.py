@@ -546,6 +546,25 @@ class Procs:
             lock.close()
 
 
+def run_bringup(procs: Procs, out: Path, scenario, *extra, timeout: float = 240.0,
+                returncode: int | None = 0) -> int:
+    """bringup on `scenario` (a file or an installed name) in a domain reserved by `procs`,
+    without the report, writing to `out`; fails the test if it does not finish within
+    `timeout` wall seconds (with its log's tail) or, unless returncode is None, exits with
+    another code. Returns the exit code."""
+    dom = procs.domain()
+    p = procs.start('bringup', [executable_path('shoulder_sim', 'bringup'), '--scenario',
+                                str(scenario), '--output-dir', str(out), '--domain-id', str(dom),
+                                '--no-report', *extra], ros_env(dom))
+    try:
+        p.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'bringup did not finish within {timeout:g} s:\n{procs.log("bringup")[-3000:]}')
+    if returncode is not None:
+        assert p.returncode == returncode, procs.log('bringup')[-4000:]
+    return p.returncode
+
+
 @pytest.fixture
 def procs(tmp_path):
     ps = Procs(tmp_path)

@@ -5,7 +5,6 @@ started, also when it fails.
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -41,15 +40,7 @@ def _flushed(path: Path, topic: str) -> int:
 
 def run_bringup(procs, tmp_path, scenario: Path, *extra, timeout=240.0):
     out = tmp_path / 'out'
-    dom = procs.domain()
-    p = procs.start('bringup', [exe('shoulder_sim', 'bringup'), '--scenario', str(scenario),
-                                '--output-dir', str(out), '--domain-id', str(dom),
-                                '--no-report', *extra], ros_env(dom))
-    try:
-        p.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'bringup did not finish within {timeout} s:\n{procs.log("bringup")[-3000:]}')
-    assert p.returncode == 0, procs.log('bringup')[-4000:]
+    rg.run_bringup(procs, out, scenario, *extra, timeout=timeout)
     return out
 
 

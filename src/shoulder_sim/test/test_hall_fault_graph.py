@@ -9,7 +9,6 @@ over the last 0.5 s within 5 %: the faulty force is replaced by the model's pred
 from __future__ import annotations
 
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -42,15 +41,7 @@ def test_a_faulty_hall_sensor_is_named_and_left_out_of_the_estimate(procs, tmp_p
             'hall_fault_start': FAULT_T, 'hall_fault_offset': 60.0}},
         '/shoulder/fk_estimator': {'ros__parameters': {'force_sensor_monitor': True}}}))
     out = tmp_path / 'out'
-    dom = procs.domain()
-    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
-                                str(sc), '--output-dir', str(out), '--domain-id', str(dom),
-                                '--no-report', '--params-file', str(params)], rg.ros_env(dom))
-    try:
-        p.wait(timeout=400.0)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'bringup did not finish:\n{procs.log("bringup")[-3000:]}')
-    assert p.returncode == 0, procs.log('bringup')[-4000:]
+    rg.run_bringup(procs, out, sc, '--params-file', str(params), timeout=400.0)
     log = (out / 'logs' / 'fk_estimator.log').read_text()
     found = re.findall(r'Hall-effect force sensor of (actuator_\d) faulty: .* at ([0-9.]+) s',
                        log)

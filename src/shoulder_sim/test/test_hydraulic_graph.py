@@ -7,7 +7,6 @@ DDS domain with localhost discovery; every process it started is killed, also on
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -43,15 +42,7 @@ def test_hydraulic_actuators_close_the_loop_through_bringup(procs, tmp_path):
     sc.write_text(yaml.safe_dump(tree, sort_keys=False))
 
     out = tmp_path / 'out'
-    dom = procs.domain()
-    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
-                                str(sc), '--output-dir', str(out), '--domain-id', str(dom),
-                                '--no-report'], rg.ros_env(dom))
-    try:
-        p.wait(timeout=600.0)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'bringup did not finish within 600 s:\n{procs.log("bringup")[-3000:]}')
-    assert p.returncode == 0, procs.log('bringup')[-4000:]
+    rg.run_bringup(procs, out, sc, timeout=600.0)
 
     params = yaml.safe_load((out / 'params.yaml').read_text())
     plant_params = next(v['ros__parameters'] for k, v in params.items() if k.endswith('plant'))

@@ -15,7 +15,6 @@ monitor on. Checked from the recording:
 """
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -63,16 +62,7 @@ def _sigma(kin, theta, rows, noise):
 
 def test_stuck_lvdt_is_isolated_named_and_survived(procs, tmp_path):
     out = tmp_path / 'out'
-    dom = procs.domain()
-    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
-                                str(_scenario(tmp_path / 'lvdt_stuck_short.yaml')),
-                                '--output-dir', str(out), '--domain-id', str(dom),
-                                '--no-report'], rg.ros_env(dom))
-    try:
-        p.wait(timeout=400.0)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'bringup did not finish:\n{procs.log("bringup")[-3000:]}')
-    assert p.returncode == 0, procs.log('bringup')[-4000:]
+    rg.run_bringup(procs, out, _scenario(tmp_path / 'lvdt_stuck_short.yaml'), timeout=400.0)
 
     rec = read_recording(str(out / 'recording.mcap'))
     a = topic_arrays(rec)
@@ -136,14 +126,7 @@ def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs,
                                       'start': FREEZE, 'rate': 0.002}}
     sc.write_text(yaml.safe_dump(tree, sort_keys=False))
     out = tmp_path / 'out'
-    dom = procs.domain()
-    p = procs.start('bringup', [rg.executable_path('shoulder_sim', 'bringup'), '--scenario',
-                                str(sc), '--output-dir', str(out), '--domain-id', str(dom),
-                                '--no-report'], rg.ros_env(dom))
-    try:
-        p.wait(timeout=400.0)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'bringup did not finish:\n{procs.log("bringup")[-3000:]}')
+    rg.run_bringup(procs, out, sc, timeout=400.0, returncode=None)   # judged below
     rec = read_recording(str(out / 'recording.mcap'))
     a = topic_arrays(rec)
     statuses = diagnostic_statuses(rec)

@@ -93,12 +93,12 @@ class FkEstimatorNode(Node):
                                  'model and the measured forces of actuator_states effort, '
                                  'corrects with the three lengths), random-walk intensity of its '
                                  'unmodelled torque [N m/sqrt(s)]; 0: the plain three-length FK',
-                                 float_range_=(0.0, 1e6))
+                                 float_range_=LVDT_FILTER_RANGES['lvdt_filter_torque_rate'])
         torque_step = ri.declare(self, 'lvdt_filter_torque_step', 10.0,
                                  'the three-length filter: size of an external-torque step to '
                                  'expect [N m]; its covariance is inflated by it when the '
                                  'innovations say a step came (chi2 test); 0: never',
-                                 float_range_=(0.0, 1e6))
+                                 float_range_=LVDT_FILTER_RANGES['lvdt_filter_torque_step'])
         self.params = ri.load_description(params_file)
         self._declare_torque_observer()
         self.estimator = PlausibleEstimator(self.params, cutoff, max_ahead_periods=ahead,

@@ -106,7 +106,9 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
         'impedance', 'sensor_noise', 'sensor_faults', 'estimator', 'plant'}
-_ESTIMATOR = {'lvdt_fault_isolation': bool}     # fk_estimator parameters a scenario may set
+# fk_estimator parameters a scenario may set: their type, and for numbers the node's range
+_ESTIMATOR = {'lvdt_fault_isolation': bool, 'lvdt_filter_torque_rate': float,
+              'lvdt_filter_torque_step': float}
 _TOP |= {'controller'}
 # controller.external_torque_source: the values the impedance controller accepts
 EXTERNAL_TORQUE_SOURCES = ('measured', 'estimated', 'none')
@@ -295,9 +297,18 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
         raise ScenarioError('description: expected a string')
     lvdt_fault = _sensor_faults(top.get('sensor_faults'), duration)
     est = _mapping('estimator', top.get('estimator', {}) or {}, set(_ESTIMATOR), set())
+    est = dict(est)
     for k, v in est.items():
-        if not isinstance(v, _ESTIMATOR[k]):
-            raise ScenarioError(f'estimator.{k}: expected true or false, got {v!r}')
+        if _ESTIMATOR[k] is bool:
+            if not isinstance(v, bool):
+                raise ScenarioError(f'estimator.{k}: expected true or false, got {v!r}')
+            continue
+        from shoulder_kinematics.estimator import LVDT_FILTER_RANGES
+        lo, hi = LVDT_FILTER_RANGES[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
+            raise ScenarioError(f'estimator.{k}: expected a number in [{lo:g}, {hi:g}], '
+                                f'got {v!r}')
+        est[k] = float(v)
     controller = _controller_section(top.get('controller', {}))
     return Scenario(name=name, description=desc, duration=duration, control_rate_hz=rate,
                     waypoints=tuple(wps), pulses=tuple(pulses), natural_frequency_hz=fn,

@@ -483,7 +483,29 @@ FAULT_BAD = [
                                  'when': 2}}}, 'sensor_faults.lvdt.when: unknown key'),
     ({'estimator': {'lvdt_fault_isolation': 'yes'}}, 'estimator.lvdt_fault_isolation:'),
     ({'estimator': {'velocity_cutoff_hz': 10.0}}, 'estimator.velocity_cutoff_hz: unknown key'),
+    ({'estimator': {'lvdt_filter_torque_rate': -1.0}}, 'estimator.lvdt_filter_torque_rate:'),
+    ({'estimator': {'lvdt_filter_torque_rate': float('nan')}}, 'estimator.lvdt_filter_torque_rate:'),
+    ({'estimator': {'lvdt_filter_torque_step': 'big'}}, 'estimator.lvdt_filter_torque_step:'),
+    ({'estimator': {'lvdt_filter_torque_step': True}}, 'estimator.lvdt_filter_torque_step:'),
+    ({'estimator': {'lvdt_filter_torque_step': 2e6}}, 'estimator.lvdt_filter_torque_step:'),
 ]
+
+
+def test_the_three_length_filter_settings_come_from_the_scenario_to_the_estimator(tmp_path):
+    """estimator.lvdt_filter_torque_rate / _step: validated against the node's own ranges
+    (estimator.LVDT_FILTER_RANGES), as floats, into the fk_estimator's parameters."""
+    from shoulder_kinematics.estimator import LVDT_FILTER_RANGES
+    from shoulder_sim.bringup import node_parameters, parse_args
+    tree = _tree('lvdt_stuck')
+    tree['estimator'].update({'lvdt_filter_torque_rate': 3, 'lvdt_filter_torque_step': 20.0})
+    sc = scenario_from_dict(tree)
+    assert sc.estimator == {'lvdt_fault_isolation': True, 'lvdt_filter_torque_rate': 3.0,
+                            'lvdt_filter_torque_step': 20.0}
+    assert isinstance(sc.estimator['lvdt_filter_torque_rate'], float)
+    assert set(LVDT_FILTER_RANGES) <= set(sc.estimator)
+    args = parse_args(['--output-dir', str(tmp_path), '--rate', '1000', '--duration', '1'])
+    est = node_parameters(sc, args, True)['/shoulder/fk_estimator']['ros__parameters']
+    assert est['lvdt_filter_torque_rate'] == 3.0 and est['lvdt_filter_torque_step'] == 20.0
 
 
 @pytest.mark.parametrize('extra,prefix', FAULT_BAD, ids=[p for _, p in FAULT_BAD])

@@ -45,7 +45,8 @@ from sensor_msgs.msg import JointState
 
 from shoulder_kinematics import contract
 from shoulder_kinematics import ros_interface as ri
-from shoulder_kinematics.estimator import EstimatorError, LvdtFaultError, PlausibleEstimator
+from shoulder_kinematics.estimator import (LVDT_FILTER_RANGES, EstimatorError, LvdtFaultError,
+                                           PlausibleEstimator)
 from shoulder_kinematics.external_torque import ExternalTorqueEstimator
 from shoulder_kinematics.force_sensor_monitor import ForceSensorMonitor
 from shoulder_kinematics.kinematics import KinematicsError

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shoulder_sim.report_merit import ANALYSIS, _check, align, generalized_torque
+from shoulder_sim.report_merit import ANALYSIS, _check, generalized_torque
 
 MAX_REBOUNDS = 1
 RELEASE_RISE_FRAC = 0.05

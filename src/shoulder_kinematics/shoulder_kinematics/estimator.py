@@ -150,11 +150,12 @@ class PlausibleEstimator:
             from shoulder_kinematics.lvdt_monitor import LvdtMonitor
             from shoulder_kinematics.dynamics import ShoulderDynamics
             self.kin_any = ShoulderKinematics(wide, max_residual=math.inf)
+            dyn = ShoulderDynamics(wide, self.kin_any)
             self.monitor = LvdtMonitor(self.kin_any, params.length_noise_rms,
                                        params.noise_sigmas, fit_window=lvdt_fit_window,
                                        isolation_window=lvdt_isolation_window,
-                                       explain=self._isolability_explainer(
-                                           ShoulderDynamics(wide, self.kin_any)))
+                                       explain=self._isolability_explainer(dyn),
+                                       dynamics=dyn, force_noise_rms=params.force_noise_rms)
             self._mid = 0.5 * (params.length_limits[0] + params.length_limits[1])
             if not (math.isfinite(lvdt_filter_torque_rate) and lvdt_filter_torque_rate >= 0.0):
                 raise ValueError(f'lvdt_filter_torque_rate must be >= 0 and finite, got '
@@ -162,7 +163,7 @@ class PlausibleEstimator:
             if lvdt_filter_torque_rate > 0.0:
                 from shoulder_kinematics.three_length_filter import ThreeLengthFilter
                 self.filter = ThreeLengthFilter(
-                    ShoulderDynamics(wide, self.kin_any), params.length_noise_rms,
+                    dyn, params.length_noise_rms,
                     params.force_noise_rms, lvdt_filter_torque_rate, lvdt_filter_torque_step)
 
     def _isolability_explainer(self, dyn):
@@ -181,6 +182,12 @@ class PlausibleEstimator:
     def needs_forces(self) -> bool:
         """update() needs the measured forces (the three-length filter after an exclusion)."""
         return self.filter is not None
+
+    @property
+    def uses_forces(self) -> bool:
+        """update() uses the measured forces if given: the LVDT monitor's dynamics test
+        (without them it isolates by the lengths' time history alone)."""
+        return self.monitor is not None
 
     def _check(self, fk, raw, dt, previous):
         from shoulder_kinematics.plausibility import second_difference_sigma
@@ -250,7 +257,7 @@ class PlausibleEstimator:
             return self._filtered(est, lengths, forces, stamp - prev if prev is not None else 0.0,
                                   mon.actuator)
         fk = self.kin_any.forward(lengths)
-        v = mon.update(stamp, lengths, fk.theta)
+        v = mon.update(stamp, lengths, fk.theta, forces)
         self.verdict = v
         if v.state == NOT_ISOLATED:
             raise LvdtFaultError(v.message)

@@ -350,7 +350,7 @@ class FkEstimatorNode(Node):
                                         'actuator_states.position')
             forces = (contract.ordered_values(msg.name, msg.effort, contract.ACTUATOR_NAMES,
                                               'actuator_states.effort')
-                      if self.estimator.needs_forces else None)
+                      if self.estimator.uses_forces else None)
             est = self.estimator.update(contract.stamp_to_ns(msg.header.stamp), lengths, forces)
         except contract.MessageError as exc:
             self.reject(str(exc), 'malformed')

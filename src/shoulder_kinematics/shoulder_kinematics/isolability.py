@@ -51,6 +51,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -179,7 +180,8 @@ def linearized_separation(jacobian, mass_matrix, length_noise_rms: float,
         return 0.0
     j = np.asarray(jacobian, dtype=float)
     gains = _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period,
-                       int(round(before / period)) + int(round(after / period)) + 1)
+                       int(round(before / period)) + int(round(after / period)) + 1,
+                       theta_sigma=0.1, rate_sigma=0.1)
     diff = _hypothesis_difference(j, faulty, assumed, residual_rate, period, before, after)
     w = _whiten(gains, diff[None, :, :])[0]
     return math.sqrt(float(np.sum(w[WARMUP:] ** 2)))
@@ -200,41 +202,198 @@ def _hypothesis_difference(j, faulty, assumed, residual_rate, period, before, af
     return diff
 
 
-def _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period, samples):
-    """The Kalman filter's data-independent sequence (predicted-state map, gain, innovation
-    Cholesky factor) of the noise model in linearized_separation."""
+def _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period, samples,
+               bias_sigma: float = 0.0, theta_sigma: float = 0.1, rate_sigma: float = 0.1):
+    """The Kalman filter's data-independent sequence (state map, input map, measurement map,
+    [(gain, innovation Cholesky factor)] per sample) of the noise model in
+    linearized_separation: state (theta, theta_dot), and with bias_sigma > 0 also a constant
+    acceleration b (what the model with the measured forces does not explain: the external
+    torque, the gravity and Coriolis terms' changes; a diffuse start of bias_sigma [rad/s^2])."""
     minv = np.linalg.inv(np.asarray(mass_matrix, dtype=float))
     qa = force_noise_rms ** 2 * minv @ j.T @ j @ minv
-    f = np.block([[np.eye(3), period * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
-    g = np.vstack([0.5 * period * period * np.eye(3), period * np.eye(3)])
+    nb = 3 if bias_sigma > 0.0 else 0
+    n = 6 + nb
+    i3 = np.eye(3)
+    f = np.eye(n)
+    f[:3, 3:6] = period * i3
+    g = np.vstack([0.5 * period * period * i3, period * i3, np.zeros((nb, 3))])
+    if nb:
+        f[:3, 6:] = 0.5 * period * period * i3
+        f[3:6, 6:] = period * i3
     qd = g @ qa @ g.T
-    h = np.hstack([j, np.zeros((4, 3))])
+    h = np.hstack([j, np.zeros((4, 3 + nb))])
     r = length_noise_rms ** 2 * np.eye(4)
-    p = np.eye(6) * 1e-2                # diffuse: 0.1 rad, 0.1 rad/s (the data fix both)
+    p = np.diag([theta_sigma ** 2] * 3 + [rate_sigma ** 2] * 3 + [bias_sigma ** 2] * nb)
     out = []
     for _ in range(samples):
         p = f @ p @ f.T + qd
         sv = h @ p @ h.T + r
         sv = 0.5 * (sv + sv.T)
         k = np.linalg.solve(sv, h @ p).T
-        a = np.eye(6) - k @ h
+        a = np.eye(n) - k @ h
         p = a @ p @ a.T + k @ r @ k.T                   # Joseph form: stays positive definite
         p = 0.5 * (p + p.T)
         out.append((k, np.linalg.cholesky(sv)))
-    return f, h, out
+    return f, g, h, out
 
 
-def _whiten(gains, data):
-    """Normalised innovations (runs, N, 4) of data (runs, N, 4) under the noise model."""
-    f, h, seq = gains
-    x = np.zeros((data.shape[0], 6))
+def _whiten(gains, data, inputs=None):
+    """Normalised innovations (runs, N, 4) of data (runs, N, 4) under the noise model;
+    inputs (runs, N, 3): the known acceleration over the period that ends at each sample."""
+    f, g, h, seq = gains
+    x = np.zeros((data.shape[0], f.shape[0]))
     w = np.empty_like(data)
     for m, (k, chol) in enumerate(seq):
         x = x @ f.T
+        if inputs is not None:
+            x = x + inputs[:, m, :] @ g.T
         e = data[:, m, :] - x @ h.T
         w[:, m, :] = np.linalg.solve(chol, e.T).T
         x = x + e @ k.T
     return w
+
+
+RAMP, STEP = 'drift', 'step'
+
+
+def onset_fit(ts, s) -> tuple[float, str, float]:
+    """(t0, kind, sse): the onset of a fault from the redundant residual alone, which is the
+    same under every hypothesis (n_k f_k = n_i f_i): s = c + beta h(t - t0) with h a ramp
+    (t - t0)+ or a step, least squares over every sample time as t0 (but the first two and
+    the last)."""
+    ts = np.asarray(ts, dtype=float)
+    s = np.asarray(s, dtype=float)
+    cand = ts[2:-1]
+    best = (math.inf, float(ts[-1]), RAMP)
+    n = float(ts.size)
+    for kind in (RAMP, STEP):
+        hm = (np.maximum(ts[None, :] - cand[:, None], 0.0) if kind == RAMP
+              else (ts[None, :] >= cand[:, None] - 1e-12).astype(float))      # (M, N)
+        sh, shh, shs = hm.sum(axis=1), (hm * hm).sum(axis=1), hm @ s
+        ss = float(s.sum())
+        det = n * shh - sh * sh
+        ok = det > 1e-300
+        # SSE = s.s - b^T A^-1 b, A = [[n, sh], [sh, shh]], b = [ss, shs]
+        fit = np.where(ok, (shh * ss * ss - 2.0 * sh * ss * shs + n * shs * shs)
+                       / np.where(ok, det, 1.0), -np.inf)
+        sse = float(s @ s) - fit
+        m = int(np.argmin(sse))
+        if sse[m] < best[0]:
+            best = (float(sse[m]), float(cand[m]), kind)
+    return best[1], best[2], best[0]
+
+
+@dataclass(frozen=True)
+class DynamicVerdict:
+    actuator: int | None        # the isolated sensor (0-based), or None: no decision
+    kind: str                   # drift | step (the onset's shape)
+    onset: float                # t0 [s]
+    residuals: tuple            # R_j: what is left of the data under "sensor j is faulty"
+    dof: int                    # the degrees of freedom of the best R under its hypothesis
+    margin: float               # min over the others of R_i - R_best
+    threshold: float            # gamma: the margin needed
+
+
+class DynamicIsolation:
+    """Which LVDT is faulty, from the dynamics: the generalised likelihood ratio of the four
+    hypotheses "sensor j has a fault of the onset's shape (fitted amplitude) from t0".
+
+    Over a window of samples (lengths, the four-length estimate, the measured forces) and
+    linearised at the window's first estimate theta*: the readings y = l_meas - l(theta*)
+    = J dtheta + e_j f + w, the motion driven by the measured forces (seed eq. 14:
+    theta_ddot = M^-1 (J^T F_meas - G) + b, b a constant for what the model does not
+    explain, the Hall noise as acceleration noise). A Kalman filter on that model (the one of
+    linearized_separation, with b; shoulder_kinematics.isolability) whitens the data (e) and
+    each hypothesis' fault signature g_j (the filter's response to f = h(t - t0) on sensor j,
+    t0 and h from onset_fit on the redundant residual, common to all hypotheses). With the
+    amplitude fitted, what is left under j is R_j = |e|^2 - (g_j . e)^2 / |g_j|^2.
+
+    Decision: the best k (least R) is isolated when every other R_i exceeds R_k by more than
+    gamma and R_k itself is what noise alone leaves (within dof + k_sigma sqrt(2 dof)).
+    Under "k is faulty", R_k - R_i = (g_i^ . e)^2 - (g_k^ . e)^2 (unit signatures): for a
+    fault of any size its chance to exceed gamma is at most 2 Phi(-sqrt(gamma)) (worst over
+    the separation d: (d^2 + gamma) / 2d is least, sqrt(gamma), at d^2 = gamma; the 2 for the
+    chi-square tail of a vanishing fault). With `decisions` chances and 3 other sensors,
+    gamma is set so that the total is the stack's two-sided k_sigma risk: m 2 Phi(-sqrt gamma)
+    = 2 Phi(-k_sigma), m = 3 x decisions. So a false isolation is at most as likely as a
+    5-sigma false alarm, whatever the fault; a true one needs a separation d of about
+    sqrt(gamma) + 2 or more (isolability's bound says when that can be).
+    """
+
+    def __init__(self, dynamics, length_noise_rms: float, force_noise_rms: float,
+                 k_sigma: float, decisions: int, bias_sigma: float = 50.0):
+        for name, v in (('length_noise_rms', length_noise_rms),
+                        ('force_noise_rms', force_noise_rms), ('k_sigma', k_sigma),
+                        ('bias_sigma', bias_sigma)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'{name} must be positive and finite, got {v!r}')
+        if int(decisions) < 1:
+            raise ValueError(f'decisions must be >= 1, got {decisions!r}')
+        self.dyn = dynamics
+        self.kin = dynamics.kinematics
+        self.sigma_l = float(length_noise_rms)
+        self.sigma_f = float(force_noise_rms)
+        self.k_sigma = float(k_sigma)
+        self.bias_sigma = float(bias_sigma)
+        self.decisions = int(decisions)
+        tail = normal_cdf(-self.k_sigma) / (3 * self.decisions)
+        self.threshold = normal_quantile(1.0 - tail) ** 2
+        self._gains = None
+        self._gains_key = None
+
+    def test(self, ts, lengths, s, tau, theta0) -> DynamicVerdict:
+        """ts (N,), lengths (N, 4), s (N,) the redundant residuals of the four-length fits,
+        tau (N, 3) J^T F_meas - G at each sample's four-length estimate, theta0 the window's
+        first estimate (the linearisation point). The window must start before the fault's
+        onset (all hypotheses agree there)."""
+        ts = np.asarray(ts, dtype=float)
+        lengths = np.asarray(lengths, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        n = ts.size
+        period = float(np.median(np.diff(ts)))
+        th0 = np.asarray(theta0, dtype=float)
+        key = (tuple(np.round(th0, 9)), period)
+        if self._gains is None or len(self._gains[3]) < n or self._gains_key != key:
+            j0 = self.kin.jacobian_theta(th0)
+            self._m0 = self.dyn.mass_matrix(th0)
+            self._l0 = self.kin.lengths(th0)
+            self._gains = _whitening(j0, self._m0, self.sigma_l, self.sigma_f, period,
+                                     max(n, 256), bias_sigma=self.bias_sigma,
+                                     theta_sigma=1e-3, rate_sigma=0.1)
+            self._gains_key = key
+        f, g, h, seq = self._gains
+        gains = (f, g, h, seq[:n])
+        y = lengths - self._l0
+        # known acceleration over each period (trapezoid of its end samples' torques)
+        mid = np.vstack([tau[:1], 0.5 * (tau[1:] + tau[:-1])])
+        acc = np.linalg.solve(self._m0, mid.T).T
+        t0, kind, _ = onset_fit(ts, s)
+        shape = np.maximum(ts - t0, 0.0) if kind == RAMP else (ts >= t0 - 1e-12).astype(float)
+        cols = [y]
+        for jj in range(4):
+            sig = np.zeros((n, 4))
+            sig[:, jj] = shape
+            cols.append(sig)
+        data = np.stack(cols)
+        inputs = np.zeros((5, n, 3))
+        inputs[0] = acc                           # the signatures have no input
+        w = _whiten(gains, data, inputs)[:, WARMUP:, :].reshape(5, -1)
+        e = w[0]
+        total = float(e @ e)
+        res = []
+        for jj in range(4):
+            gj = w[1 + jj]
+            gg = float(gj @ gj)
+            res.append(total - (float(gj @ e) ** 2 / gg if gg > 0.0 else 0.0))
+        res = np.array(res)
+        order = np.argsort(res)
+        k = int(order[0])
+        margin = float(res[order[1]] - res[k])
+        dof = int(e.size) - 9 - 1                 # the diffuse start's 9 states, the amplitude
+        consistent = res[k] <= dof + self.k_sigma * math.sqrt(2.0 * dof)
+        actuator = k if (consistent and margin > self.threshold) else None
+        return DynamicVerdict(actuator, kind, t0, tuple(float(x) for x in res), dof, margin,
+                              self.threshold)
 
 
 def main(argv=None) -> int:

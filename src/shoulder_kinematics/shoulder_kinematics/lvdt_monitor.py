@@ -27,7 +27,16 @@ estimate and the one-step Newton leave-one-out estimates theta_-i from it):
    samples (each of its successive differences below a tenth of sqrt(2) sigma_l; a healthy
    reading does that with probability < 1e-20), while the set is inconsistent. Two frozen
    readings at once: no isolation (beyond the single-fault assumption).
-2. **drift** (a departure: a drift or an offset step): the platform's motion is smooth
+2. **dynamics** (with the measured forces, `update(..., forces)`; the estimator passes them):
+   shoulder_kinematics.isolability.DynamicIsolation, every `decision_period` (5 ms) from the
+   detection to the end of the isolation window, over the samples from one window before the
+   detection: the generalised likelihood ratio of "sensor j has a fault of the onset's
+   shape" against the motion the measured forces and the model predict (seed eq. 14). It
+   names k when every other hypothesis leaves more than gamma (chi2 units) of the data
+   unexplained and k leaves what noise leaves; gamma is set so that a wrong name is at most
+   as likely as a k-sigma false alarm over all the window's decisions, whatever the fault's
+   size (its docstring). What it can isolate is what isolability's bound allows.
+3. **drift** (a departure: a drift or an offset step): the platform's motion is smooth
    (finite forces: position and velocity are continuous). Under the hypothesis "sensor i is
    faulty" the platform moved along theta_-i(t); for the faulty sensor k that is the true
    motion, for any other i it is the true motion plus the fault's image through the other
@@ -57,11 +66,16 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   100 um at theta = 0 (n_i = 0.5) but 216 um for actuator_2 at the contact_release hold pose
   (n_2 = 0.23). Such a fault biases the four-length estimate by up to |J^+ e_i| k sigma_l /
   |n_i| (the "protection level"; several mrad on theta_z for actuator_2 there).
-* detected, not isolated, in closed loop: a drift of a held platform (lvdt_drift).
-  Before the detection the controller holds the *four-length* estimate at the reference, so
-  it turns the fault's bias into real motion: theta_true = theta_4 + s c_k ramps from the
-  onset like every wrong hypothesis theta_4 + s c_i, and no hypothesis is smoother than the
-  others (replayed from the recording: chi2 per hypothesis within their noise). The
+* isolated by the dynamics in closed loop: a drift of a held platform fast enough for the
+  separation (lvdt_drift_fast: actuator_3 at 10 mm/s, named at the detection; at the hold
+  pose actuator_3 from about 6 mm/s, actuator_4 from 6, actuator_1 and actuator_2 at 10;
+  test_lvdt_closed_loop.py). The kinematic tests 1 and 3 cannot: see the next point.
+* detected, not isolated, in closed loop: a slow drift of a held platform (lvdt_drift,
+  2 mm/s). Before the detection the controller holds the *four-length* estimate at the
+  reference, so it turns the fault's bias into real motion: theta_true = theta_4 + s c_k
+  ramps from the onset like every wrong hypothesis theta_4 + s c_i, and no hypothesis is
+  smoother than the others (replayed from the recording: chi2 per hypothesis within their
+  noise). The
   dynamics (the measured Hall forces and the model) tell two hypotheses apart only by the
   velocity step a wrong one has at the onset: its image c_i v (v the drift rate) needs a
   momentum change M c_i v that the measured forces do not show (after the onset every
@@ -72,10 +86,12 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   against actuator_2 / actuator_4; at the stack's false-decision risk (5.7e-7) no test
   isolates more than 3 % of such drifts (`python -m shoulder_kinematics.isolability`).
   d grows linearly with v and as sigma_F^(-3/4) sigma_l^(-1/4); the detection time does not
-  matter (the evidence lies within ~20 ms of the onset). Commanded forces with a force-loop
-  model would predict the force without the Hall noise, but that trusts the force loop, not
-  a sensor; not done. The "not isolated" message carries this bound for the closest pair at
-  the estimate's pose and the residual's fitted rate (`explain`, from the estimator).
+  matter (the evidence lies within ~20 ms of the onset). The dynamics test (2) reaches the
+  bound's order: at 2 mm/s its margin between actuator_1 and actuator_3 stays near 0-10
+  against gamma = 33, at 4 mm/s near 10-18, at 6 mm/s past it. Commanded forces with a
+  force-loop model would predict the force without the Hall noise, but that trusts the
+  force loop, not a sensor; not done. The "not isolated" message carries the bound for the
+  closest pair at the estimate's pose and the residual's fitted rate (`explain`).
 * detected, not isolated (-> safe state): an offset step in one sensor is detected at once,
   but kinematics alone (one sample) cannot say which sensor jumped; the time history isolates
   it only when the platform's own motion over the window is that smooth. So: a drift or step
@@ -123,6 +139,8 @@ class _Sample:
     loo: np.ndarray              # (4, 3) theta_-i, one Newton step from the 4-length estimate
     pred: np.ndarray             # (4,) l_i predicted from the other three
     jrows: np.ndarray            # (4, 3) dl/dtheta at the 4-length estimate
+    forces: np.ndarray | None = None   # (4,) measured (Hall-effect), if given
+    tau: np.ndarray | None = None      # (3,) J^T F - G at the estimate (the dynamics test's)
 
 
 class LvdtMonitor:
@@ -130,7 +148,9 @@ class LvdtMonitor:
 
     def __init__(self, kinematics, noise_rms: float, sigmas: float, *,
                  fit_window: float = 0.2, isolation_window: float = 0.1,
-                 frozen_samples: int = 20, max_degree: int = 2, explain=None):
+                 frozen_samples: int = 20, max_degree: int = 2, explain=None,
+                 dynamics=None, force_noise_rms: float | None = None,
+                 decision_period: float = 0.005):
         for name, v in (('noise_rms', noise_rms), ('sigmas', sigmas),
                         ('fit_window', fit_window),
                         ('isolation_window', isolation_window)):
@@ -151,6 +171,18 @@ class LvdtMonitor:
         # explain(theta, residual_rate, period) -> str: why a drift is not isolable (the
         # bound of shoulder_kinematics.isolability), added to the "not isolated" message
         self.explain = explain
+        # the dynamics test (shoulder_kinematics.isolability.DynamicIsolation): with the
+        # measured forces, every decision_period seconds of the isolation window
+        self.dynamics = None
+        if dynamics is not None:
+            from shoulder_kinematics.isolability import DynamicIsolation
+            if not (math.isfinite(decision_period) and 0.0 < decision_period <= isolation_window):
+                raise ValueError(f'decision_period must be in (0, isolation_window], got '
+                                 f'{decision_period!r}')
+            self.decision_period = float(decision_period)
+            self.dynamics = DynamicIsolation(
+                dynamics, noise_rms, force_noise_rms, sigmas,
+                decisions=int(math.floor(isolation_window / decision_period + 1e-9)) + 1)
         self.history = self.fit_window
         self.reset()
 
@@ -164,6 +196,7 @@ class LvdtMonitor:
         self.kind = ''
         self.message = ''
         self.last_chi2: np.ndarray | None = None
+        self.last_dynamics = None
 
     # ------------------------------------------------------------------ per sample
     def residual(self, theta, lengths) -> tuple[float, np.ndarray, np.ndarray]:
@@ -186,8 +219,9 @@ class LvdtMonitor:
             pred[i] = l_fit[i] + j[i] @ d
         return loo, pred
 
-    def update(self, t: float, lengths, theta) -> MonitorVerdict:
-        """One sample: t [s], the four measured lengths, the four-length FK estimate theta."""
+    def update(self, t: float, lengths, theta, forces=None) -> MonitorVerdict:
+        """One sample: t [s], the four measured lengths, the four-length FK estimate theta,
+        the four measured forces [N] (for the dynamics test; None: without it)."""
         lengths = np.asarray(lengths, dtype=float)
         if self.state == ISOLATED:
             # no redundancy is left; only a second frozen reading can still be recognised
@@ -208,7 +242,8 @@ class LvdtMonitor:
         theta = np.asarray(theta, dtype=float)
         s, nvec, j = self.residual(theta, lengths)
         loo, pred = self._leave_one_out(theta, lengths, j)
-        self.buf.append(_Sample(t, theta, s, nvec, lengths, loo, pred, j))
+        self.buf.append(_Sample(t, theta, s, nvec, lengths, loo, pred, j,
+                                None if forces is None else np.asarray(forces, dtype=float)))
         while self.buf and self.buf[0].t < t - self.history - 1e-12:
             self.buf.popleft()
         bad = abs(s) > self.threshold
@@ -248,11 +283,26 @@ class LvdtMonitor:
                             f'isolated within {self.isolation_window:g} s'
                             + (f' (chi2 per hypothesis {np.round(self.last_chi2, 1).tolist()})'
                                if self.last_chi2 is not None else '')
+                            + self._dynamics_summary()
                             + self._explanation(theta))
             return MonitorVerdict(NOT_ISOLATED, s, message=self.message, newly=True)
         return MonitorVerdict(SUSPECT, s, newly=t == self.detected_at,
                               message=f'LVDT inconsistency detected at t = {self.detected_at:.3f} s '
                                       f'(|n.e| = {abs(s) * 1e6:.0f} um), isolating')
+
+    def _dynamics_summary(self) -> str:
+        """'; the dynamics ...' from the last decision of the dynamics test, if it ran."""
+        v = self.last_dynamics
+        if v is None:
+            return ''
+        order = np.argsort(v.residuals)
+        if v.margin <= v.threshold:
+            return (f'; the dynamics: {ACTUATOR_NAMES[int(order[0])]} and '
+                    f'{ACTUATOR_NAMES[int(order[1])]} explain the data alike (margin '
+                    f'{v.margin:.1f} <= {v.threshold:.0f})')
+        return (f'; the dynamics: no hypothesis explains the data (the best leaves '
+                f'{v.residuals[int(order[0])]:.0f} for {v.dof} dof: a second fault or an '
+                f'unmodelled load)')
 
     def _explanation(self, theta) -> str:
         """'; <why>' when the residual grows like a drift since the detection (its fitted
@@ -280,7 +330,38 @@ class LvdtMonitor:
         stuck = self.stuck_test(t)
         if stuck is not None:
             return stuck
+        dyn = self.dynamics_test(t)
+        if dyn is not None:
+            return dyn
         return self.departure_test(t)
+
+    def dynamics_test(self, t):
+        """The measured forces and the model (isolability.DynamicIsolation) over the samples
+        from one isolation window before the detection to now, every decision_period seconds
+        from the detection on (as many decisions as the test's risk was set for)."""
+        if self.dynamics is None:
+            return None
+        since = t - self.detected_at
+        due = since / self.decision_period
+        if abs(due - round(due)) > 1e-6 or since > self.isolation_window + 1e-9:
+            return None
+        w = self._window(t, min(self.history, since + self.isolation_window))
+        if len(w) < 12 or any(x.forces is None for x in w):
+            return None
+        for x in w:
+            if x.tau is None:
+                x.tau = (x.jrows.T @ x.forces - self.dynamics.dyn.gravity(x.theta))
+        v = self.dynamics.test([x.t for x in w], [x.lengths for x in w], [x.s for x in w],
+                               [x.tau for x in w], w[0].theta)
+        self.last_dynamics = v
+        if v.actuator is None:
+            return None
+        k = v.actuator
+        kind = 'stuck' if self._kind(k) == 'stuck' else v.kind
+        return k, kind, (
+            f'only the motion without it agrees with the measured forces and the model: '
+            f'{v.kind} from t = {v.onset:.3f} s, the next hypothesis worse by {v.margin:.0f} '
+            f'> {v.threshold:.0f} (chi2 units), the best {v.residuals[k]:.0f} for {v.dof} dof')
 
     def frozen_readings(self) -> list[int]:
         w = list(self.buf)[-self.frozen_samples:]

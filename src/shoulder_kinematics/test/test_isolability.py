@@ -205,3 +205,83 @@ def test_the_command_prints_the_table():
                           '--params', str(YAML), '--rate', '-1'],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and '--rate' in bad.stderr
+
+
+# ---------------------------------------------------------------------- the dynamics test
+def test_onset_fit_finds_the_start_and_the_shape():
+    rng = np.random.default_rng(3)
+    ts = np.arange(200) * DT
+    for kind, shape in ((iso.RAMP, lambda t: 0.01 * np.maximum(t - 0.12, 0.0)),
+                        (iso.STEP, lambda t: 100e-6 * (t >= 0.12))):
+        s = shape(ts) + 10e-6 * rng.standard_normal(ts.size)
+        t0, got, _ = iso.onset_fit(ts, s)
+        assert got == kind
+        assert abs(t0 - 0.12) <= 5 * DT, t0         # a few samples of 10 um noise
+
+
+def _held_platform_run(model, rng, faulty, rate, onset=0.1, n=200):
+    """The platform at rest at HOLD, read by four LVDTs (sigma_l) of which `faulty` drifts at
+    `rate` from `onset`; the measured forces' torque J^T n_F (sigma_F each): what the test
+    sees of a balanced, resting platform. Returns the test's arguments and the detection."""
+    params, kin, dyn = model
+    ts = np.arange(n) * DT
+    l0 = kin.lengths(HOLD)
+    lengths = l0 + params.length_noise_rms * rng.standard_normal((n, 4))
+    lengths[:, faulty] += rate * np.maximum(ts - onset, 0.0)
+    j = kin.jacobian_theta(HOLD)
+    tau = (params.force_noise_rms * rng.standard_normal((n, 4))) @ j
+    th4 = np.array([kin.forward(l).theta for l in lengths])
+    s = np.array([(l - kin.lengths(th)) @ kin.redundant_direction(th)
+                  for l, th in zip(lengths, th4)])
+    return ts, lengths, s, tau, th4[0]
+
+
+def test_dynamics_test_names_a_fast_drift_and_never_the_wrong_sensor(model):
+    """At 10 mm/s every sensor's drift is named (isolability: d >= 12 against the closest
+    other hypothesis); at the worst-case rate for actuator_3 against actuator_1 (d^2 = gamma,
+    where a wrong decision is most likely: still at most 2 Phi(-sqrt(gamma)) per comparison)
+    no run of 40 names another sensor."""
+    params, kin, dyn = model
+    di = iso.DynamicIsolation(dyn, params.length_noise_rms, params.force_noise_rms,
+                              params.noise_sigmas, decisions=21)
+    rng = np.random.default_rng(5)
+    for k in range(4):
+        v = di.test(*_held_platform_run(model, rng, k, 0.01))
+        assert v.actuator == k, (k, v)
+        assert v.margin > v.threshold and v.residuals[k] == min(v.residuals)
+    j, m = kin.jacobian_theta(HOLD), dyn.mass_matrix(HOLD)
+    n = kin.redundant_direction(HOLD)
+    d_per_rate = iso.linearized_separation(j, m, params.length_noise_rms,
+                                           params.force_noise_rms, DT, 2, 0, n[2]) / 1.0
+    worst = math.sqrt(di.threshold) / d_per_rate            # d^2 = gamma
+    wrong = 0
+    for _ in range(40):
+        v = di.test(*_held_platform_run(model, rng, 2, worst))
+        wrong += v.actuator is not None and v.actuator != 2
+    assert wrong == 0
+
+
+def test_dynamics_test_without_a_fault_keeps_to_the_noise(model):
+    """No fault: what is left under the best hypothesis is the noise's (chi2 with the test's
+    dof, within its k-sigma bound) and nothing is named in 20 runs."""
+    params, kin, dyn = model
+    di = iso.DynamicIsolation(dyn, params.length_noise_rms, params.force_noise_rms,
+                              params.noise_sigmas, decisions=21)
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        v = di.test(*_held_platform_run(model, rng, 0, 0.0))
+        assert v.actuator is None, v
+        assert min(v.residuals) <= v.dof + params.noise_sigmas * math.sqrt(2 * v.dof)
+
+
+def test_dynamics_test_threshold_is_the_stack_risk():
+    """gamma: 3 comparisons x `decisions`, each at most 2 Phi(-sqrt gamma), sum 2 Phi(-k)."""
+    dyn = ShoulderDynamics(load_parameters(YAML))
+    for decisions in (1, 21):
+        di = iso.DynamicIsolation(dyn, 1e-5, 2.0, 5.0, decisions)
+        total = 3 * decisions * 2 * stats.norm.sf(math.sqrt(di.threshold))
+        assert total == pytest.approx(2 * stats.norm.sf(5.0), rel=1e-6)
+    with pytest.raises(ValueError):
+        iso.DynamicIsolation(dyn, 1e-5, 2.0, 5.0, 0)
+    with pytest.raises(ValueError):
+        iso.DynamicIsolation(dyn, 1e-5, -2.0, 5.0, 1)

@@ -44,7 +44,8 @@ def test_estimator_with_the_filter_needs_the_forces(params):
     lengths = ShoulderDynamics(params).kinematics.lengths(HOLD)
     with pytest.raises(EstimatorError, match='forces'):
         est.update(0, lengths)
-    assert not PlausibleEstimator(params, 250.0, lvdt_fault_isolation=True).needs_forces
+    bare = PlausibleEstimator(params, 250.0, lvdt_fault_isolation=True)
+    assert not bare.needs_forces and bare.uses_forces         # the dynamics test: if given
     assert not PlausibleEstimator(params, 250.0).needs_forces
 
 

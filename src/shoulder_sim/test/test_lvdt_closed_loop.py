@@ -73,13 +73,13 @@ def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
                              lvdt_isolation_window=isolation_window,
                              lvdt_filter_torque_rate=torque_rate,
                              lvdt_filter_torque_step=torque_step)
-    faults = LvdtFaultModel(sc.lvdt_fault)
+    faults = LvdtFaultModel(sc.lvdt_fault) if sc.lvdt_fault is not None else None
     rows = []
     for k in range(int(round(sc.duration / DT))):
         t = k * DT
         tau_e = np.array(pulses_torque(sc.pulses, t))
         s = sim.sense()
-        lengths = faults.apply(t, s.lengths)
+        lengths = faults.apply(t, s.lengths) if faults is not None else s.lengths
         try:
             e = est.update(k * 1_000_000, lengths, s.forces)
         except LvdtFaultError as exc:
@@ -212,3 +212,38 @@ def test_drift_not_isolated_says_how_far_any_test_could_tell_the_closest_pair_ap
                                           2, 0, n[2] * rate)
     assert d_said == pytest.approx(d_true, rel=0.04), (d_said, d_true)
     assert d_said < isolability.normal_quantile(1.0 - isolability.FALSE_ISOLATION), d_said
+
+
+@pytest.mark.parametrize('actuator,rate', [('actuator_3', 0.01), ('actuator_1', 0.01),
+                                           ('actuator_4', 0.006)])
+def test_a_fast_drift_is_isolated_by_the_dynamics_and_survived(tmp_path, actuator, rate):
+    """A drift fast enough for the dynamics (isolability: d against the closest other
+    hypothesis ~12 at 10 mm/s for actuator_1/actuator_3, ~17 at 6 mm/s for actuator_4): the
+    monitor's dynamics test names the right sensor within the isolation window, the estimator
+    continues on the other three (the three-length filter) and the run completes; the
+    estimate's error against the truth stays bounded (the four-length estimate's bias at the
+    decision plus the filter's start transient)."""
+    onset = 1.3
+    rows, est, exc = closed_loop(tmp_path, _tree(
+        {'actuator': actuator, 'kind': 'drift', 'start': onset, 'rate': rate}, 1.8,
+        pulse=None))
+    assert exc is None, exc
+    k = contract.ACTUATOR_NAMES.index(actuator)
+    assert est.excluded() == k, (est.excluded(), est.monitor.message)
+    assert 'agrees with the measured forces' in est.monitor.message, est.monitor.message
+    assert est.monitor.detected_at is not None
+    assert est.monitor.last_dynamics.actuator == k
+    err = np.array([np.abs(r['est'] - r['true']) for r in rows if r['t'] >= onset])
+    after = np.array([np.abs(r['est'] - r['true']) for r in rows if r['t'] >= onset + 0.2])
+    # after the transient: the three-length filter's noise (a few sigma of its ~0.5 mrad)
+    assert after.max() < 3e-3, after.max(axis=0)
+    assert err.max() < 10e-3, err.max(axis=0)
+
+
+def test_no_fault_never_runs_into_an_isolation(tmp_path):
+    """The same closed loop without a fault: nothing detected, nothing excluded."""
+    tree = _tree({}, 1.6, pulse=(1.35, 1.5))
+    del tree['sensor_faults']
+    rows, est, exc = closed_loop(tmp_path, tree)
+    assert exc is None and est.excluded() is None and est.monitor.detected_at is None
+    assert len(rows) == 1600

@@ -135,6 +135,7 @@ def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs,
     assert est_err, [s['message'] for s in statuses if s['name'].endswith('fk_estimator')][-5:]
     assert not [s for s in statuses if 'excluded' in s['message']]
     # the reason: the bound of shoulder_kinematics.isolability on the closest pair
+    assert 'the dynamics: actuator_' in est_err[0]['message'], est_err[0]['message']
     assert 'no test on these sensors separates actuator_1 from actuator_3' in \
         est_err[0]['message'], est_err[0]['message']
     t_err = est_err[0]['stamp_ns'] * 1e-9
@@ -143,3 +144,37 @@ def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs,
     plant = [s for s in statuses if s['name'].endswith('plant') and s['level'] == 2
              and s['values'].get('safe_cause') == 'command_timeout']
     assert plant, [(s['level'], s['message']) for s in statuses if s['name'].endswith('plant')][-5:]
+
+
+def test_fast_drift_is_isolated_by_the_dynamics_through_the_graph(procs, tmp_path):
+    """A shortened lvdt_drift_fast (actuator_3, 10 mm/s from 1.3 s while holding): the
+    estimator's dynamics test (measured forces of actuator_states effort and the model)
+    names actuator_3 (WARN) within 0.2 s of the onset, no other sensor and no ERROR; the run
+    goes on to the end, and the estimate stays within the 3 mrad goal of the truth."""
+    sc = _scenario(tmp_path / 'lvdt_drift_fast_short.yaml')
+    tree = yaml.safe_load(sc.read_text())
+    tree['name'] = 'lvdt_drift_fast_short'
+    tree['duration'] = 1.8
+    tree['external_torque'] = {'pulses': []}
+    tree['sensor_faults'] = {'lvdt': {'actuator': 'actuator_3', 'kind': 'drift',
+                                      'start': FREEZE, 'rate': 0.010}}
+    sc.write_text(yaml.safe_dump(tree, sort_keys=False))
+    out = tmp_path / 'out'
+    rg.run_bringup(procs, out, sc, timeout=400.0)
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    statuses = [s for s in diagnostic_statuses(rec) if s['name'].endswith('fk_estimator')]
+    named = [s for s in statuses if 'LVDT of actuator_3 excluded: drift' in s['message']
+             and 'agrees with the measured forces' in s['message']]
+    assert named, [s['message'] for s in statuses][-5:]
+    assert all(s['level'] == 1 for s in named)                       # WARN
+    assert not [s for s in statuses if 'excluded' in s['message']
+                and 'actuator_3' not in s['message']]
+    assert not [s for s in statuses if s['level'] >= 2]              # no ERROR
+    t_named = named[0]['stamp_ns'] * 1e-9
+    assert FREEZE < t_named <= FREEZE + 0.2, t_named
+    ps, ts = a['platform_state'], a['true_state']
+    assert abs(ps['t'][-1] - 1.8) < 1e-6 and len(ps['t']) == len(ts['t'])
+    _, ip, it = np.intersect1d(ps['stamp_ns'], ts['stamp_ns'], return_indices=True)
+    err = np.abs(ps['position'][ip] - ts['position'][it])
+    assert err.max() <= 3e-3, err.max(axis=0)

@@ -436,7 +436,7 @@ def test_file_with_a_bad_value_names_the_key(tmp_path):
 
 
 # ---------------------------------------------------------------------------- sensor faults
-@pytest.mark.parametrize('name', ['lvdt_stuck', 'lvdt_drift'])
+@pytest.mark.parametrize('name', ['lvdt_stuck', 'lvdt_drift', 'lvdt_drift_fast'])
 def test_lvdt_fault_scenarios_are_contact_release_plus_one_fault(name, angle_limits):
     """Everything but the name, the description and the two new sections is
     contact_release's."""
@@ -450,7 +450,8 @@ def test_lvdt_fault_scenarios_are_contact_release_plus_one_fault(name, angle_lim
     if name == 'lvdt_stuck':
         assert (f.actuator, f.kind, f.start, f.rate) == ('actuator_2', 'stuck', 4.0, 0.0)
     else:
-        assert (f.actuator, f.kind, f.start, f.rate) == ('actuator_3', 'drift', 4.0, 0.002)
+        rate = 0.002 if name == 'lvdt_drift' else 0.010
+        assert (f.actuator, f.kind, f.start, f.rate) == ('actuator_3', 'drift', 4.0, rate)
     assert sc.plant_fault_parameters() == {
         'lvdt_fault_actuator': f.actuator, 'lvdt_fault_kind': f.kind,
         'lvdt_fault_start': f.start, 'lvdt_fault_rate': f.rate}

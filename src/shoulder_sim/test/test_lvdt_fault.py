@@ -55,6 +55,37 @@ def _scenario(path: Path) -> Path:
     return path
 
 
+def _drift_scenario(path: Path, rate: float) -> Path:
+    """The shortened lvdt_stuck with actuator_3 drifting at `rate` [m/s] from FREEZE while
+    the platform holds (no torque pulse), 1.8 s."""
+    sc = _scenario(path)
+    tree = yaml.safe_load(sc.read_text())
+    tree['name'] = path.stem
+    tree['duration'] = 1.8
+    tree['external_torque'] = {'pulses': []}
+    tree['sensor_faults'] = {'lvdt': {'actuator': 'actuator_3', 'kind': 'drift',
+                                      'start': FREEZE, 'rate': rate}}
+    sc.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return sc
+
+
+def _named_once(out: Path, actuator: str, *phrases):
+    """The recording's topic arrays and when the estimator named `actuator` (its /diagnostics
+    WARN holding every phrase): within 0.2 s of FREEZE, no other actuator named, no ERROR."""
+    rec = read_recording(str(out / 'recording.mcap'))
+    a = topic_arrays(rec)
+    statuses = [s for s in diagnostic_statuses(rec) if s['name'].endswith('fk_estimator')]
+    named = [s for s in statuses if all(p in s['message'] for p in phrases)]
+    assert named, [s['message'] for s in statuses][-5:]
+    assert all(s['level'] == 1 for s in named)                       # WARN
+    assert not [s for s in statuses if 'excluded' in s['message']
+                and actuator not in s['message']]
+    assert not [s for s in statuses if s['level'] >= 2]              # no ERROR
+    t_named = named[0]['stamp_ns'] * 1e-9
+    assert FREEZE < t_named <= FREEZE + 0.2, t_named
+    return a, t_named
+
+
 def _sigma(kin, theta, rows, noise):
     j = kin.jacobian_theta(theta)[rows]
     return noise * np.sqrt(np.diag(np.linalg.inv(j.T @ j)))
@@ -64,17 +95,7 @@ def test_stuck_lvdt_is_isolated_named_and_survived(procs, tmp_path):
     out = tmp_path / 'out'
     rg.run_bringup(procs, out, _scenario(tmp_path / 'lvdt_stuck_short.yaml'), timeout=400.0)
 
-    rec = read_recording(str(out / 'recording.mcap'))
-    a = topic_arrays(rec)
-    statuses = [s for s in diagnostic_statuses(rec) if s['name'].endswith('fk_estimator')]
-    named = [s for s in statuses if 'LVDT of actuator_2 excluded: stuck' in s['message']]
-    assert named, [s['message'] for s in statuses][-5:]
-    assert all(s['level'] == 1 for s in named)                       # WARN
-    assert not [s for s in statuses if 'excluded' in s['message']
-                and 'actuator_2' not in s['message']]
-    assert not [s for s in statuses if s['level'] >= 2]              # no ERROR
-    t_named = named[0]['stamp_ns'] * 1e-9
-    assert FREEZE < t_named <= FREEZE + 0.2, t_named
+    a, t_named = _named_once(out, 'actuator_2', 'LVDT of actuator_2 excluded: stuck')
 
     # the controller kept working: every sample estimated and commanded, to the end
     ps, ts = a['platform_state'], a['true_state']
@@ -117,14 +138,7 @@ def test_drift_not_isolated_stops_the_estimate_and_the_hardware_goes_safe(procs,
     the drift is detected but not isolated (lvdt_monitor's docstring): the estimator says so
     (ERROR naming the reason), publishes no platform_state after it, and the plant enters the
     safe state through its command timeout (the existing path of an estimator fault)."""
-    sc = _scenario(tmp_path / 'lvdt_drift_short.yaml')
-    tree = yaml.safe_load(sc.read_text())
-    tree['name'] = 'lvdt_drift_short'
-    tree['duration'] = 1.8
-    tree['external_torque'] = {'pulses': []}
-    tree['sensor_faults'] = {'lvdt': {'actuator': 'actuator_3', 'kind': 'drift',
-                                      'start': FREEZE, 'rate': 0.002}}
-    sc.write_text(yaml.safe_dump(tree, sort_keys=False))
+    sc = _drift_scenario(tmp_path / 'lvdt_drift_short.yaml', 0.002)
     out = tmp_path / 'out'
     rg.run_bringup(procs, out, sc, timeout=400.0, returncode=None)   # judged below
     rec = read_recording(str(out / 'recording.mcap'))
@@ -151,28 +165,11 @@ def test_fast_drift_is_isolated_by_the_dynamics_through_the_graph(procs, tmp_pat
     estimator's dynamics test (measured forces of actuator_states effort and the model)
     names actuator_3 (WARN) within 0.2 s of the onset, no other sensor and no ERROR; the run
     goes on to the end, and the estimate stays within the 3 mrad goal of the truth."""
-    sc = _scenario(tmp_path / 'lvdt_drift_fast_short.yaml')
-    tree = yaml.safe_load(sc.read_text())
-    tree['name'] = 'lvdt_drift_fast_short'
-    tree['duration'] = 1.8
-    tree['external_torque'] = {'pulses': []}
-    tree['sensor_faults'] = {'lvdt': {'actuator': 'actuator_3', 'kind': 'drift',
-                                      'start': FREEZE, 'rate': 0.010}}
-    sc.write_text(yaml.safe_dump(tree, sort_keys=False))
+    sc = _drift_scenario(tmp_path / 'lvdt_drift_fast_short.yaml', 0.010)
     out = tmp_path / 'out'
     rg.run_bringup(procs, out, sc, timeout=400.0)
-    rec = read_recording(str(out / 'recording.mcap'))
-    a = topic_arrays(rec)
-    statuses = [s for s in diagnostic_statuses(rec) if s['name'].endswith('fk_estimator')]
-    named = [s for s in statuses if 'LVDT of actuator_3 excluded: drift' in s['message']
-             and 'agrees with the measured forces' in s['message']]
-    assert named, [s['message'] for s in statuses][-5:]
-    assert all(s['level'] == 1 for s in named)                       # WARN
-    assert not [s for s in statuses if 'excluded' in s['message']
-                and 'actuator_3' not in s['message']]
-    assert not [s for s in statuses if s['level'] >= 2]              # no ERROR
-    t_named = named[0]['stamp_ns'] * 1e-9
-    assert FREEZE < t_named <= FREEZE + 0.2, t_named
+    a, _ = _named_once(out, 'actuator_3', 'LVDT of actuator_3 excluded: drift',
+                       'agrees with the measured forces')
     ps, ts = a['platform_state'], a['true_state']
     assert abs(ps['t'][-1] - 1.8) < 1e-6 and len(ps['t']) == len(ts['t'])
     _, ip, it = np.intersect1d(ps['stamp_ns'], ts['stamp_ns'], return_indices=True)

@@ -338,7 +338,9 @@ class LvdtMonitor:
     def dynamics_test(self, t):
         """The measured forces and the model (isolability.DynamicIsolation) over the samples
         from one isolation window before the detection to now, every decision_period seconds
-        from the detection on (as many decisions as the test's risk was set for)."""
+        from the detection on (as many decisions as the test's risk was set for). A window
+        with a missing sample (uneven stamps: a loaded realtime loop) gets no decision: the
+        filter steps once per sample period."""
         if self.dynamics is None:
             return None
         since = t - self.detected_at
@@ -348,6 +350,9 @@ class LvdtMonitor:
         w = self._window(t, min(self.history, since + self.isolation_window))
         if len(w) < 12 or any(x.forces is None for x in w):
             return None
+        gaps = np.diff([x.t for x in w])
+        if float(np.ptp(gaps)) > 1e-3 * float(np.median(gaps)):
+            return None        # samples missing (a loaded realtime loop): the model steps per sample
         for x in w:
             if x.tau is None:
                 x.tau = (x.jrows.T @ x.forces - self.dynamics.dyn.gravity(x.theta))

@@ -56,7 +56,8 @@ def _tree(fault: dict, duration: float, pulse=(1.6, 1.9)) -> dict:
 
 
 def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
-                torque_step: float = TORQUE_STEP, isolation_window: float = 0.1):
+                torque_step: float = TORQUE_STEP, isolation_window: float = 0.1,
+                plant_kw: dict | None = None):
     """Run the scenario; per sample dict(t, true, est, P (3x3 or None), l, F, tau_e), the
     estimator, and the LvdtFaultError that stopped the estimate (or None)."""
     path = tmp_path / 'scenario.yaml'
@@ -67,7 +68,7 @@ def closed_loop(tmp_path, tree: dict, *, torque_rate: float = TORQUE_RATE,
         sc.natural_frequency_hz, sc.damping_ratio, sc.desired_inertia))
     ctl.set_reference(list(contract.JOINT_NAMES),
                       [(int(round(w.time * 1e9)), list(w.position), []) for w in sc.waypoints])
-    sim = PlantSimulator(params, noise=sc.noise_enabled, seed=sc.noise_seed)
+    sim = PlantSimulator(params, noise=sc.noise_enabled, seed=sc.noise_seed, **(plant_kw or {}))
     sim.forces = hold_force(params, sim.theta)
     est = PlausibleEstimator(params, 250.0, lvdt_fault_isolation=True,
                              lvdt_isolation_window=isolation_window,
@@ -238,6 +239,25 @@ def test_a_fast_drift_is_isolated_by_the_dynamics_and_survived(tmp_path, actuato
     # after the transient: the three-length filter's noise (a few sigma of its ~0.5 mrad)
     assert after.max() < 3e-3, after.max(axis=0)
     assert err.max() < 10e-3, err.max(axis=0)
+
+
+@pytest.mark.parametrize('plant', ['mismatch', 'hydraulic'])
+def test_the_dynamics_test_holds_on_a_plant_unlike_its_model(tmp_path, plant):
+    """The estimator's model is the description's; the plant here is not: 20 % more mass
+    and inertia and the centre of mass 2 cm off (contact_release_mismatch's), or the
+    hydraulic actuators (valve, chambers, rod friction, the drive's force loop). What the
+    model leaves unexplained is mostly constant over the window (the bias state takes it):
+    a 10 mm/s drift of actuator_3 is still named right, a 2 mm/s one still not at all."""
+    from shoulder_sim.mismatch import ModelMismatch, deviated_parameters
+    kw = ({'physical': deviated_parameters(load_parameters(), ModelMismatch(1.2, 1.2,
+                                                                          (0.02, 0.0, 0.0)))}
+          if plant == 'mismatch' else {'actuator_model': 'hydraulic'})
+    for rate, named in ((0.01, 2), (0.002, None)):
+        rows, est, exc = closed_loop(tmp_path, _tree(
+            {'actuator': 'actuator_3', 'kind': 'drift', 'start': 1.3, 'rate': rate}, 1.8,
+            pulse=None), plant_kw=kw)
+        assert est.excluded() == named, (rate, est.monitor.message)
+        assert (exc is None) == (named is not None), exc
 
 
 def test_no_fault_never_runs_into_an_isolation(tmp_path):

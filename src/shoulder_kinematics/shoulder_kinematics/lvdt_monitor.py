@@ -183,7 +183,8 @@ class LvdtMonitor:
             self.dynamics = DynamicIsolation(
                 dynamics, noise_rms, force_noise_rms, sigmas,
                 decisions=int(math.floor(isolation_window / decision_period + 1e-9)) + 1)
-        self.history = self.fit_window
+        # the dynamics test looks back one isolation window before the detection
+        self.history = max(self.fit_window, 2.0 * self.isolation_window if dynamics else 0.0)
         self.reset()
 
     def reset(self):

@@ -19,7 +19,8 @@ against the last accepted sample), but its stamp, if plausible, extends the time
 With `lvdt_fault_isolation` the LVDT monitor (shoulder_kinematics.lvdt_monitor) sits in front
 of the FK: a consistent set gives the four-length estimate as before; an inconsistent one
 (the same k sigma bound as the residual check) is still estimated from all four for at most
-`lvdt_isolation_window` while the monitor isolates; an isolated sensor is left out from then
+`lvdt_isolation_window` while the monitor isolates (with the measured forces, if update() is
+given them, by the dynamics too: uses_forces); an isolated sensor is left out from then
 on (three-length FK started at the last estimate, rates from the three length rates, its
 reading no longer stroke-checked); a fault that cannot be isolated raises LvdtFaultError on
 that sample and every later one. With `lvdt_filter_torque_rate` > 0 the excluded case is

@@ -77,7 +77,9 @@ class FkEstimatorNode(Node):
         isolation = ri.declare(self, 'lvdt_fault_isolation', False,
                                'monitor the four LVDT lengths for one faulty sensor '
                                '(shoulder_kinematics.lvdt_monitor): detect at k sigma of the '
-                               'description, isolate and continue on three lengths (WARN), or '
+                               'description, isolate (by a frozen reading, by the dynamics with '
+                               'the measured forces of actuator_states effort, or by the time '
+                               'history) and continue on three lengths (WARN), or '
                                'stop estimating if it cannot isolate (ERROR); false: an '
                                'inconsistent set is rejected sample by sample')
         iso_window = ri.declare(self, 'lvdt_isolation_window', 0.1,

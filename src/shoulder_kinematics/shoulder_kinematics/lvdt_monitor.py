@@ -68,7 +68,7 @@ What is isolable and what is not (tested in test_lvdt_monitor.py):
   |n_i| (the "protection level"; several mrad on theta_z for actuator_2 there).
 * isolated by the dynamics in closed loop: a drift of a held platform fast enough for the
   separation (lvdt_drift_fast: actuator_3 at 10 mm/s, named at the detection; at the hold
-  pose actuator_3 from about 6 mm/s, actuator_4 from 6, actuator_1 and actuator_2 at 10;
+  pose actuator_1, actuator_3 and actuator_4 from 6 mm/s, actuator_2 at 10;
   test_lvdt_closed_loop.py). The kinematic tests 1 and 3 cannot: see the next point.
 * detected, not isolated, in closed loop: a slow drift of a held platform (lvdt_drift,
   2 mm/s). Before the detection the controller holds the *four-length* estimate at the

@@ -57,6 +57,7 @@ import numpy as np
 
 from shoulder_kinematics.contract import ACTUATOR_NAMES
 from shoulder_kinematics.kinematics import ShoulderKinematics, left_null_direction
+from shoulder_kinematics.three_length_filter import acceleration_covariance
 
 FALSE_ISOLATION = 5.733e-7      # two-sided 5 sigma (plausibility.noise_sigmas' convention)
 
@@ -91,17 +92,18 @@ def fault_image(jacobian, faulty: int, assumed: int) -> np.ndarray:
 
 def spectral_densities(jacobian, mass_matrix, length_noise_rms: float, force_noise_rms: float,
                        period: float, faulty: int, assumed: int) -> tuple[np.ndarray, float, float]:
-    """(u, r, q): the direction in which the two hypotheses' motions differ, the reading
-    noise's and the acceleration noise's spectral densities along it (module docstring)."""
+    """(c, r, q): the fault image (the two hypotheses' motions differ along u = c / |c|,
+    by |c| per metre of fault), the reading noise's and the acceleration noise's spectral
+    densities along u (module docstring)."""
     j = np.asarray(jacobian, dtype=float)
     c = fault_image(j, faulty, assumed)
     u = c / np.linalg.norm(c)
-    minv = np.linalg.inv(np.asarray(mass_matrix, dtype=float))
-    qa = force_noise_rms ** 2 * minv @ j.T @ j @ minv
+    qa = acceleration_covariance(np.linalg.inv(np.asarray(mass_matrix, dtype=float)), j,
+                                 force_noise_rms ** 2)
     q = period / float(u @ np.linalg.solve(qa, u))
     a = j[[assumed, faulty]] @ u
     r = length_noise_rms ** 2 * period / float(a @ a)
-    return u, r, q
+    return c, r, q
 
 
 def separation_bound(jacobian, mass_matrix, length_noise_rms: float, force_noise_rms: float,
@@ -118,8 +120,7 @@ def separation_bound(jacobian, mass_matrix, length_noise_rms: float, force_noise
             raise ValueError(f'{name} must be positive and finite, got {v!r}')
     n = left_null_direction(j)
     rate = abs(float(residual_rate)) / abs(n[faulty])
-    c = fault_image(j, faulty, assumed)
-    _, r, q = spectral_densities(j, mass_matrix, length_noise_rms, force_noise_rms, period,
+    c, r, q = spectral_densities(j, mass_matrix, length_noise_rms, force_noise_rms, period,
                                  faulty, assumed)
     dv = float(np.linalg.norm(c)) * rate
     return math.sqrt(dv * dv / (2.0 * math.sqrt(2.0) * r ** 0.25 * q ** 0.75))
@@ -209,8 +210,8 @@ def _whitening(j, mass_matrix, length_noise_rms, force_noise_rms, period, sample
     linearized_separation: state (theta, theta_dot), and with bias_sigma > 0 also a constant
     acceleration b (what the model with the measured forces does not explain: the external
     torque, the gravity and Coriolis terms' changes; a diffuse start of bias_sigma [rad/s^2])."""
-    minv = np.linalg.inv(np.asarray(mass_matrix, dtype=float))
-    qa = force_noise_rms ** 2 * minv @ j.T @ j @ minv
+    qa = acceleration_covariance(np.linalg.inv(np.asarray(mass_matrix, dtype=float)), j,
+                                 force_noise_rms ** 2)
     nb = 3 if bias_sigma > 0.0 else 0
     n = 6 + nb
     i3 = np.eye(3)
@@ -440,8 +441,8 @@ def main(argv=None) -> int:
     n = left_null_direction(j)
     for v in a.rate:
         for i, d, _ in bounds_table(j, m, sl, sf, period, k, v):
-            _, r, q = spectral_densities(j, m, sl, sf, period, k, i)
-            c = np.linalg.norm(fault_image(j, k, i))
+            c, r, q = spectral_densities(j, m, sl, sf, period, k, i)
+            c = np.linalg.norm(c)
             exact = linearized_separation(j, m, sl, sf, period, k, i, v * n[k])
             pbest = best_isolation_probability(exact)
             print(f'{v * 1e3:9.2f}  {ACTUATOR_NAMES[i]:>10}  {c:11.2f}  {(q / r) ** 0.25:9.0f}  '

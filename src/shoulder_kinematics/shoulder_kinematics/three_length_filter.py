@@ -48,6 +48,13 @@ STEP_WINDOW = 2
 STEP_FALSE_ALARM = 1e-6
 
 
+def acceleration_covariance(minv, jacobian, force_variance: float) -> np.ndarray:
+    """sigma_F^2 M^-1 J^T J M^-1: the acceleration noise of one sample period that the
+    measured forces' noise (E[n_F n_F^T] = force_variance I) carries through the model."""
+    j = np.asarray(jacobian, dtype=float)
+    return force_variance * (minv @ j.T @ j @ minv)
+
+
 def chi2_even_quantile(dof: int, p_exceed: float) -> float:
     """x with P(chi2(dof) > x) = p_exceed, dof even (closed-form survival function
     exp(-x/2) sum_{j < dof/2} (x/2)^j / j!, bisection)."""
@@ -136,7 +143,7 @@ class ThreeLengthFilter:
         a[:3, 6:] = -h2 * minv
         a[3:6, 6:] = -dt * minv
         gm = np.vstack([h2 * np.eye(3), dt * np.eye(3)])
-        qa = self.qf * (minv @ j.T @ j @ minv)
+        qa = acceleration_covariance(minv, j, self.qf)
         pp = a @ p @ a.T
         pp[:6, :6] += gm @ qa @ gm.T
         pp[6:, 6:] += self.qd * dt * np.eye(3)

@@ -62,22 +62,22 @@ def stuck(i, t0):
     return f
 
 
-def drift(i, rate, t0):
+def _added(i, t0, amount):
+    """Reading i plus amount(t - t0) from t0 on."""
     def f(t, l):
         if t >= t0:
             l = l.copy()
-            l[i] += rate * (t - t0)
+            l[i] += amount(t - t0)
         return l
     return f
+
+
+def drift(i, rate, t0):
+    return _added(i, t0, lambda dt: rate * dt)
 
 
 def step(i, height, t0):
-    def f(t, l):
-        if t >= t0:
-            l = l.copy()
-            l[i] += height
-        return l
-    return f
+    return _added(i, t0, lambda dt: height)
 
 
 def run(kin, params, traj, fault=None, *, duration=1.0, seed=0):

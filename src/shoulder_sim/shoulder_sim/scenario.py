@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import yaml
+from shoulder_kinematics.estimator import LVDT_FILTER_RANGES
 from shoulder_kinematics.rotation import AXES
 from shoulder_sim.hydraulics import ACTUATOR_MODELS
 
@@ -106,9 +107,8 @@ def pulses_torque(pulses, t: float) -> tuple[float, float, float]:
 
 _TOP = {'name', 'description', 'duration', 'control_rate_hz', 'reference', 'external_torque',
         'impedance', 'sensor_noise', 'sensor_faults', 'estimator', 'plant'}
-# fk_estimator parameters a scenario may set: their type, and for numbers the node's range
-_ESTIMATOR = {'lvdt_fault_isolation': bool, 'lvdt_filter_torque_rate': float,
-              'lvdt_filter_torque_step': float}
+# fk_estimator parameters a scenario may set: switches, and numbers within the node's range
+_ESTIMATOR_SWITCHES = ('lvdt_fault_isolation',)
 _TOP |= {'controller'}
 # controller.external_torque_source: the values the impedance controller accepts
 EXTERNAL_TORQUE_SOURCES = ('measured', 'estimated', 'none')
@@ -296,14 +296,13 @@ def scenario_from_dict(tree: Any, source_file: str = '<dict>',
     if not isinstance(desc, str):
         raise ScenarioError('description: expected a string')
     lvdt_fault = _sensor_faults(top.get('sensor_faults'), duration)
-    est = _mapping('estimator', top.get('estimator', {}) or {}, set(_ESTIMATOR), set())
-    est = dict(est)
+    est = dict(_mapping('estimator', top.get('estimator', {}) or {},
+                        set(_ESTIMATOR_SWITCHES) | set(LVDT_FILTER_RANGES), set()))
     for k, v in est.items():
-        if _ESTIMATOR[k] is bool:
+        if k in _ESTIMATOR_SWITCHES:
             if not isinstance(v, bool):
                 raise ScenarioError(f'estimator.{k}: expected true or false, got {v!r}')
             continue
-        from shoulder_kinematics.estimator import LVDT_FILTER_RANGES
         lo, hi = LVDT_FILTER_RANGES[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
             raise ScenarioError(f'estimator.{k}: expected a number in [{lo:g}, {hi:g}], '

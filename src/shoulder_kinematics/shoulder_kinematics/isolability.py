@@ -339,8 +339,9 @@ class DynamicIsolation:
         self.decisions = int(decisions)
         tail = normal_cdf(-self.k_sigma) / (3 * self.decisions)
         self.threshold = normal_quantile(1.0 - tail) ** 2
-        self._gains = None
-        self._gains_key = None
+        # (linearisation point and period, filter gains, M and l there): one window's
+        # gains serve every decision of that fault (the same first sample, the same period)
+        self._linearised = None
 
     def test(self, ts, lengths, s, tau, theta0) -> DynamicVerdict:
         """ts (N,), lengths (N, 4), s (N,) the redundant residuals of the four-length fits,
@@ -354,20 +355,19 @@ class DynamicIsolation:
         period = float(np.median(np.diff(ts)))
         th0 = np.asarray(theta0, dtype=float)
         key = (tuple(np.round(th0, 9)), period)
-        if self._gains is None or len(self._gains[3]) < n or self._gains_key != key:
-            j0 = self.kin.jacobian_theta(th0)
-            self._m0 = self.dyn.mass_matrix(th0)
-            self._l0 = self.kin.lengths(th0)
-            self._gains = _whitening(j0, self._m0, self.sigma_l, self.sigma_f, period,
-                                     max(n, 256), bias_sigma=self.bias_sigma,
-                                     theta_sigma=1e-3, rate_sigma=0.1)
-            self._gains_key = key
-        f, g, h, seq = self._gains
+        lin = self._linearised
+        if lin is None or lin[0] != key or len(lin[1][3]) < n:
+            m0 = self.dyn.mass_matrix(th0)
+            lin = self._linearised = (key, _whitening(
+                self.kin.jacobian_theta(th0), m0, self.sigma_l, self.sigma_f, period,
+                max(n, 256), bias_sigma=self.bias_sigma, theta_sigma=1e-3, rate_sigma=0.1),
+                m0, self.kin.lengths(th0))
+        _, (f, g, h, seq), m0, l0 = lin
         gains = (f, g, h, seq[:n])
-        y = lengths - self._l0
+        y = lengths - l0
         # known acceleration over each period (trapezoid of its end samples' torques)
         mid = np.vstack([tau[:1], 0.5 * (tau[1:] + tau[:-1])])
-        acc = np.linalg.solve(self._m0, mid.T).T
+        acc = np.linalg.solve(m0, mid.T).T
         t0, kind, _ = onset_fit(ts, s)
         shape = np.maximum(ts - t0, 0.0) if kind == RAMP else (ts >= t0 - 1e-12).astype(float)
         cols = [y]

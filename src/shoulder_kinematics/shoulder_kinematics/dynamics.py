@@ -52,8 +52,14 @@ class ShoulderDynamics:
 
     # ------------------------------------------------------------------ model terms
     def model(self, theta, theta_dot):
+        """Return (M, V, G) at (theta, theta_dot) as numpy arrays (model_floats)."""
+        (m00, m01, m02, m11, m12, m22), v, g = self.model_floats(theta, theta_dot)
+        return (np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]), np.array(v),
+                np.array(g))
+
+    def model_floats(self, theta, theta_dot):
         """
-        (M, V, G) at (theta, theta_dot) in one evaluation.
+        (M, V, G) at (theta, theta_dot) as floats: M's upper triangle row by row, V, G.
 
         Written out in floats (the numpy form of the same formulas is mass_matrix, coriolis
         and gravity below): this runs every control period and in every integrator stage.
@@ -78,7 +84,6 @@ class ShoulderDynamics:
         m11 = cx * b1 - sx * b2
         m12 = cx * c1 - sx * c2
         m22 = e3x * c0 + e3y * c1 + e3z * c2
-        m = np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
         # omega_b = E_b theta_dot; E_b_dot theta_dot (see rotation.body_rate_matrix_dot)
         wx = dx - sy * dz
         wy = cx * dy + sx * cy * dz
@@ -93,8 +98,13 @@ class ShoulderDynamics:
         hx = i00 * px + i01 * py + i02 * pz + wy * jz - wz * jy
         hy = i01 * px + i11 * py + i12 * pz + wz * jx - wx * jz
         hz = i02 * px + i12 * py + i22 * pz + wx * jy - wy * jx
-        v = np.array([hx, cx * hy - sx * hz, e3x * hx + e3y * hy + e3z * hz])
-        # gravity: g_body = R^T g, tau_body = (m c) x g_body, G = -E_b^T tau_body
+        v = (hx, cx * hy - sx * hz, e3x * hx + e3y * hy + e3z * hz)
+        return ((m00, m01, m02, m11, m12, m22), v,
+                self._gravity_entries(cx, sx, cy, sy, cz, sz))
+
+    def _gravity_entries(self, cx, sx, cy, sy, cz, sz) -> tuple[float, float, float]:
+        """G from the angles' cosines and sines, in floats (gravity and model call it)."""
+        # g_body = R^T g, tau_body = (m c) x g_body, G = -E_b^T tau_body
         gx, gy, gz = self._g_list
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(cx, sx, cy, sy, cz, sz)
         gbx = r00 * gx + r10 * gy + r20 * gz
@@ -104,13 +114,7 @@ class ShoulderDynamics:
         tbx = mcy * gbz - mcz * gby
         tby = mcz * gbx - mcx * gbz
         tbz = mcx * gby - mcy * gbx
-        g = np.array([-tbx, -(cx * tby - sx * tbz), -(e3x * tbx + e3y * tby + e3z * tbz)])
-        return m, v, g
-
-    def _gravity_torque(self, theta, eb) -> np.ndarray:
-        # gravity torque about C in body axes: c x (m R^T g); G = -E_b^T tau_grav_body
-        g_body = rotation_matrix(theta).T @ self._g
-        return -eb.T @ np.cross(self._mc, g_body)
+        return -tbx, -(cx * tby - sx * tbz), -(-sy * tbx + sx * cy * tby + cx * cy * tbz)
 
     def mass_matrix(self, theta) -> np.ndarray:
         """M(theta), 3x3 symmetric positive definite [kg m^2]."""
@@ -140,17 +144,34 @@ class ShoulderDynamics:
         gives the same C^T theta_dot = M_dot theta_dot - C theta_dot; with eq. 11 and V above
         it is E_b_dot^T I_C omega_b - E_b^T (omega_b x I_C omega_b). It lets the momentum
         p = M theta_dot be propagated without the acceleration:
-        p_dot = tau + C^T theta_dot - G - tau_e (from eq. 14).
+        p_dot = tau + C^T theta_dot - G - tau_e (from eq. 14). Written out in floats, like
+        model (it runs every estimator sample).
         """
-        eb = body_rate_matrix(theta)
-        td = np.asarray(theta_dot, dtype=float)
-        wb = eb @ td
-        iw = self._i_c @ wb
-        return body_rate_matrix_dot(theta, td).T @ iw - eb.T @ np.cross(wb, iw)
+        tx, ty = float(theta[0]), float(theta[1])
+        cx, sx, cy, sy = math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty)
+        dx, dy, dz = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])
+        (i00, i01, i02), (_, i11, i12), (_, _, i22) = self._i_list
+        # omega_b = E_b theta_dot, j = I_C omega_b (as in model)
+        wx = dx - sy * dz
+        wy = cx * dy + sx * cy * dz
+        wz = -sx * dy + cx * cy * dz
+        jx = i00 * wx + i01 * wy + i02 * wz
+        jy = i01 * wx + i11 * wy + i12 * wz
+        jz = i02 * wx + i12 * wy + i22 * wz
+        # u = omega_b x j; E_b_dot^T j - E_b^T u, E_b_dot's rows as in model's p = E_b_dot td
+        ux, uy, uz = wy * jz - wz * jy, wz * jx - wx * jz, wx * jy - wy * jx
+        return np.array([
+            -ux,
+            -sx * dx * jy - cx * dx * jz - (cx * uy - sx * uz),
+            (-cy * dy * jx + (cx * cy * dx - sx * sy * dy) * jy
+             + (-sx * cy * dx - cx * sy * dy) * jz)
+            - (-sy * ux + sx * cy * uy + cx * cy * uz)])
 
     def gravity(self, theta) -> np.ndarray:
         """G(theta) = dU/dtheta [N m]."""
-        return self._gravity_torque(theta, body_rate_matrix(theta))
+        tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
+        return np.array(self._gravity_entries(math.cos(tx), math.sin(tx), math.cos(ty),
+                                              math.sin(ty), math.cos(tz), math.sin(tz)))
 
     # ------------------------------------------------------------------ energy
     def kinetic_energy(self, theta, theta_dot) -> float:
@@ -199,9 +220,32 @@ def rk4_step(derivative, th, thd, x, h):
             k1[3])
 
 
+def rk4_step_flat(derivative, y, h):
+    """
+    One classical RK4 step, as rk4_step, of a state held as a flat list of floats.
+
+    derivative(y) returns (dy/dt as a list, end_stop). Returns the new state (a list) and the
+    first stage's end-stop flag. For a hot path whose state is a few floats (the first-order
+    plant), where numpy's per-call cost would exceed the arithmetic.
+    """
+    k1, stop = derivative(y)
+    k2, _ = derivative([a + 0.5 * h * b for a, b in zip(y, k1)])
+    k3, _ = derivative([a + 0.5 * h * b for a, b in zip(y, k2)])
+    k4, _ = derivative([a + h * b for a, b in zip(y, k3)])
+    h6 = h / 6.0
+    return [a + h6 * (b1 + 2 * b2 + 2 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)], stop
+
+
 def solve_spd3(m, b) -> np.ndarray:
     """Solve m x = b for a symmetric 3x3 m by cofactors (no LAPACK call for 3 unknowns)."""
     (a11, a12, a13), (_, a22, a23), (_, _, a33) = m.tolist()
+    return np.array(solve_spd3_floats((a11, a12, a13, a22, a23, a33), b))
+
+
+def solve_spd3_floats(m6, b) -> tuple[float, float, float]:
+    """solve_spd3 with m as its upper triangle row by row (model_floats' M); returns floats."""
+    a11, a12, a13, a22, a23, a33 = m6
     b1, b2, b3 = float(b[0]), float(b[1]), float(b[2])
     c11 = a22 * a33 - a23 * a23
     c12 = a13 * a23 - a12 * a33
@@ -213,6 +257,6 @@ def solve_spd3(m, b) -> np.ndarray:
     c22 = a11 * a33 - a13 * a13
     c23 = a12 * a13 - a11 * a23
     c33 = a11 * a22 - a12 * a12
-    return np.array([(c11 * b1 + c12 * b2 + c13 * b3) / det,
-                     (c12 * b1 + c22 * b2 + c23 * b3) / det,
-                     (c13 * b1 + c23 * b2 + c33 * b3) / det])
+    return ((c11 * b1 + c12 * b2 + c13 * b3) / det,
+            (c12 * b1 + c22 * b2 + c23 * b3) / det,
+            (c13 * b1 + c23 * b2 + c33 * b3) / det)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from shoulder_kinematics.dynamics import ShoulderDynamics
+from shoulder_kinematics.dynamics import ShoulderDynamics, solve_spd3_floats
 from shoulder_kinematics.rotation import AXES, euler_rate_matrix
 
 RESIDUAL_FLOOR = 1e-9        # [m] the FK's numerical floor (its rounding is < 1e-13 m)
@@ -99,6 +99,7 @@ class PlausibilityChecks:
         self.kin = self.dynamics.kinematics
         self.bounds = sensor_bounds(params, self.dynamics)
         self.fmax = max(abs(params.force_limits[0]), abs(params.force_limits[1]))
+        self._max_base_torque = [float(b) for b in self.bounds.max_base_torque]
 
     # -- lengths --------------------------------------------------------------------------
     def lengths(self, lengths):
@@ -149,21 +150,29 @@ class PlausibilityChecks:
         length_accel_sigma [m/s^2]: the sigma that the length noise alone puts in the second
         difference of each length (second_difference_sigma).
         """
-        theta = np.asarray(theta, float)
-        m, v, g = self.dynamics.model(theta, np.asarray(theta_dot, float))
-        implied = m @ np.asarray(theta_ddot, float) + v + g
-        j = self.kin.jacobian_theta(theta)
-        cap = self.torque_capacity(theta, j)
+        th = (float(theta[0]), float(theta[1]), float(theta[2]))
+        (m00, m01, m02, m11, m12, m22), v, g = self.dynamics.model_floats(th, theta_dot)
+        m = ((m00, m01, m02), (m01, m11, m12), (m02, m12, m22))
+        a0, a1, a2 = (float(a) for a in theta_ddot)
+        implied = [r0 * a0 + r1 * a1 + r2 * a2 + v[k] + g[k] for k, (r0, r1, r2) in enumerate(m)]
+        _, _, jt = self.kin._jacobians(*th)                  # dl/dtheta, 4 rows
+        cap = [sum(abs(row[k]) for row in jt) * self.fmax for k in range(3)]
         # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
-        ext = np.abs(euler_rate_matrix(theta)).T @ self.bounds.max_base_torque
-        # the least-squares map of length noise to theta, (J^T J)^-1 J^T (J has full column
-        # rank in the workspace; one 3x3 solve instead of pinv's SVD, every sample)
-        jinv = np.linalg.solve(j.T @ j, j.T)
-        sigma = np.sqrt(((m @ jinv) ** 2).sum(axis=1)) * length_accel_sigma
-        limit = cap + ext + self.bounds.noise_sigmas * sigma
-        bad = np.abs(implied) > limit
-        if np.any(bad):
-            i = int(np.argmax(np.abs(implied) / limit))
+        e = euler_rate_matrix(th).tolist()
+        ext = [sum(abs(e[r][k]) * b for r, b in enumerate(self._max_base_torque))
+               for k in range(3)]
+        # the least-squares map of length noise to theta, X = (J^T J)^-1 J^T (J has full
+        # column rank in the workspace; one cofactor solve per length, every sample), and the
+        # noise's sigma on each row of M X
+        jtj = tuple(sum(row[k] * row[c] for row in jt)
+                    for k, c in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+        x = [solve_spd3_floats(jtj, row) for row in jt]     # X's columns
+        k_sigma = self.bounds.noise_sigmas * length_accel_sigma
+        limit = [c + b + k_sigma * math.sqrt(sum((r0 * c0 + r1 * c1 + r2 * c2) ** 2
+                                                 for c0, c1, c2 in x))
+                 for c, b, (r0, r1, r2) in zip(cap, ext, m)]
+        if any(abs(t) > lim for t, lim in zip(implied, limit)):
+            i = max(range(3), key=lambda k: abs(implied[k]) / limit[k])
             raise ImplausibleError(
                 f'implied acceleration {np.round(theta_ddot, 1).tolist()} rad/s^2 needs '
                 f'{implied[i]:.4g} N m on axis {i} > {limit[i]:.4g} N m (actuators '

@@ -156,6 +156,25 @@ def rotation_from_quaternion(q) -> np.ndarray:
     ])
 
 
+def _swing_twist(theta):
+    """Return cos(tilt), the half angles' cosines and sines and R's quaternion (w, z), w >= 0."""
+    tx, ty, tz = (float(v) for v in theta)
+    hx, hy, hz = 0.5 * tx, 0.5 * ty, 0.5 * tz
+    cx, sx, cy, sy, cz, sz = (math.cos(hx), math.sin(hx), math.cos(hy), math.sin(hy),
+                              math.cos(hz), math.sin(hz))
+    w = cz * cy * cx + sz * sy * sx
+    z = sz * cy * cx - cz * sy * sx
+    return math.cos(tx) * math.cos(ty), (cx, sx, cy, sy, cz, sz), w, z
+
+
+def tilt_twist_angles(theta) -> tuple[float, float]:
+    """Return the tilt and the twist of R(theta) [rad] (tilt_twist without the gradients)."""
+    c, _, w, z = _swing_twist(theta)
+    if w < 0.0:                      # q and -q are one rotation: the twist in (-pi, pi]
+        w, z = -w, -z
+    return math.acos(max(-1.0, min(1.0, c))), 2.0 * math.atan2(z, w)
+
+
 def tilt_twist(theta) -> tuple[float, float, np.ndarray, np.ndarray]:
     """
     Return the tilt and the twist of R(theta), and their gradients in theta.
@@ -167,23 +186,17 @@ def tilt_twist(theta) -> tuple[float, float, np.ndarray, np.ndarray]:
     range is a cone of the tilt and a band of the twist (shoulder_description passive_joint).
     Gradients: d tilt / d theta and d twist / d theta (3 each); the tilt's is zero at tilt 0.
     """
-    tx, ty, tz = (float(v) for v in theta)
-    c = math.cos(tx) * math.cos(ty)
-    tilt = math.acos(max(-1.0, min(1.0, c)))
+    tilt, twist = tilt_twist_angles(theta)
+    tx, ty = float(theta[0]), float(theta[1])
     st = math.sin(tilt)
     d_tilt = (np.zeros(3) if st < 1e-12 else
               np.array([math.sin(tx) * math.cos(ty), math.cos(tx) * math.sin(ty), 0.0]) / st)
-    hx, hy, hz = 0.5 * tx, 0.5 * ty, 0.5 * tz
-    cx, sx, cy, sy, cz, sz = (math.cos(hx), math.sin(hx), math.cos(hy), math.sin(hy),
-                              math.cos(hz), math.sin(hz))
-    w = cz * cy * cx + sz * sy * sx
-    z = sz * cy * cx - cz * sy * sx
+    _, (cx, sx, cy, sy, cz, sz), w, z = _swing_twist(theta)
     dw = 0.5 * np.array([-cz * cy * sx + sz * sy * cx, -cz * sy * cx + sz * cy * sx,
                          -sz * cy * cx + cz * sy * sx])
     dz = 0.5 * np.array([-sz * cy * sx - cz * sy * cx, -sz * sy * cx - cz * cy * sx,
                          cz * cy * cx + sz * sy * sx])
-    if w < 0.0:                      # q and -q are one rotation: the twist in (-pi, pi]
+    if w < 0.0:
         w, z, dw, dz = -w, -z, -dw, -dz
-    twist = 2.0 * math.atan2(z, w)
     d_twist = 2.0 * (w * dz - z * dw) / (w * w + z * z)
     return tilt, twist, d_tilt, d_twist

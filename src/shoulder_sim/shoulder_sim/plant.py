@@ -13,8 +13,9 @@ import math
 
 import numpy as np
 from shoulder_description import ShoulderParameters
-from shoulder_kinematics.dynamics import rk4_step, ShoulderDynamics, solve_spd3
-from shoulder_kinematics.rotation import tilt_twist
+from shoulder_kinematics.dynamics import (rk4_step, rk4_step_flat, ShoulderDynamics,
+                                          solve_spd3, solve_spd3_floats)
+from shoulder_kinematics.rotation import tilt_twist, tilt_twist_angles
 from shoulder_sim import hydraulics as hyd
 
 
@@ -190,30 +191,41 @@ class PlantSimulator:
                 stop = True
         return stop
 
-    def _derivative(self, theta, theta_dot, forces, f_cmd, tau_e):
-        ls, _, jt = self.kin._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))
-        j = np.array(jt)
+    def _derivative(self, y, f_cmd, tau_e):
+        """
+        d/dt of the state y = theta (3), theta_dot (3), forces (4), all floats; and the stops.
+
+        Written out in floats (rk4_step_flat): it runs in every RK4 stage of every period.
+        """
+        tx, ty, tz, dx, dy, dz = y[:6]
+        ls, _, jt = self.kin._jacobians(tx, ty, tz)
+        l_dot = [a * dx + b * dy + c * dz for a, b, c in jt]
         if self.holding:       # valves centred: the oil column's force, no force loop
-            forces = self.hold_forces - self.k_hold * (np.array(ls) - self.hold_lengths) \
-                - self.c_hold * (j @ theta_dot)
-        f_total = forces.copy()
-        stop = (LENGTH_STOP if self.k_stop > 0.0 and self._end_stops(f_total, ls, j @ theta_dot)
-                else 0)
-        tau = j.T @ f_total                          # (dl/dtheta)^T F, seed eq. 15
-        m, v, g = self.dynamics.model(theta, theta_dot)
-        rhs = tau - v - g - tau_e
-        if self._environment:                      # the wall and the friction
-            rhs = rhs - self.environment_torque(theta, theta_dot)
-        joint = self.joint_stop_torque(theta, theta_dot)
-        if joint is not None:                      # the passive joint's end stop
-            rhs = rhs + joint
-            stop |= JOINT_STOP
-        theta_ddot = solve_spd3(m, rhs)            # seed eq. 14
-        if self.holding or self.tau_f <= 0.0:
-            f_dot = np.zeros(4)
+            forces = [f0 - self.k_hold * (li - l0) - self.c_hold * ld for f0, li, l0, ld
+                      in zip(self.hold_forces.tolist(), ls,
+                             np.asarray(self.hold_lengths, float).tolist(), l_dot)]
         else:
-            f_dot = (f_cmd - forces) / self.tau_f
-        return theta_dot, theta_ddot, f_dot, stop
+            forces = y[6:]
+        f_total = list(forces)
+        stop = (LENGTH_STOP if self.k_stop > 0.0 and self._end_stops(f_total, ls, l_dot)
+                else 0)
+        m6, v, g = self.dynamics.model_floats((tx, ty, tz), (dx, dy, dz))
+        # (dl/dtheta)^T F, seed eq. 15, less V, G and tau_e
+        rhs = [sum(row[k] * f for row, f in zip(jt, f_total)) - v[k] - g[k] - tau_e[k]
+               for k in range(3)]
+        if self._environment:                      # the wall and the friction
+            env = self.environment_torque(np.array((tx, ty, tz)), np.array((dx, dy, dz)))
+            rhs = [r - float(e) for r, e in zip(rhs, env)]
+        joint = self.joint_stop_torque((tx, ty, tz), (dx, dy, dz))
+        if joint is not None:                      # the passive joint's end stop
+            rhs = [r + float(t) for r, t in zip(rhs, joint)]
+            stop |= JOINT_STOP
+        theta_ddot = solve_spd3_floats(m6, rhs)    # seed eq. 14
+        if self.holding or self.tau_f <= 0.0:
+            f_dot = [0.0] * 4
+        else:
+            f_dot = [(c - f) / self.tau_f for c, f in zip(f_cmd, forces)]
+        return [dx, dy, dz, *theta_ddot, *f_dot], stop
 
     def joint_stop_torque(self, theta, theta_dot):
         """
@@ -224,11 +236,12 @@ class PlantSimulator:
         platform moves further in (none on the way out: the stop gives back at most what its
         spring stored); a generalized torque [N m], acting like the actuators' J^T F.
         """
-        tilt, twist, d_tilt, d_twist = tilt_twist(theta)
+        tilt, twist = tilt_twist_angles(theta)      # the gradients only at the stop
         over_tilt = tilt - self.tilt_limit
         over_twist = abs(twist) - self.twist_limit
         if over_tilt <= 0.0 and over_twist <= 0.0:
             return None
+        _, _, d_tilt, d_twist = tilt_twist(theta)
         tau = np.zeros(3)
         for over, grad in ((over_tilt, d_tilt),
                            (over_twist, math.copysign(1.0, twist) * d_twist)):
@@ -244,7 +257,7 @@ class PlantSimulator:
         Near: within the distance the platform can travel in dt (at its rate, plus a margin)
         of the tilt or twist limit. m_min: the smallest eigenvalue of M(theta).
         """
-        tilt, twist, _, _ = tilt_twist(self.theta)
+        tilt, twist = tilt_twist_angles(self.theta)
         reach = 2.0 * float(np.abs(self.theta_dot).sum()) * dt + JOINT_NEAR
         if tilt < self.tilt_limit - reach and abs(twist) < self.twist_limit - reach:
             return 0.0
@@ -257,8 +270,7 @@ class PlantSimulator:
 
     def joint_angles(self) -> tuple[float, float]:
         """Return (tilt, twist) of the current orientation [rad] (rotation.tilt_twist)."""
-        tilt, twist, _, _ = tilt_twist(self.theta)
-        return tilt, twist
+        return tilt_twist_angles(self.theta)
 
     def environment_torque(self, theta, theta_dot) -> np.ndarray:
         """
@@ -352,12 +364,13 @@ class PlantSimulator:
 
     def _rk4(self, f0, f_cmd, tau_e, dt, substeps):
         h = dt / substeps
-        th, thd, f = self.theta, self.theta_dot, f0
+        y = [*self.theta.tolist(), *self.theta_dot.tolist(), *np.asarray(f0, float).tolist()]
+        f_cmd_list, tau_e_list = np.asarray(f_cmd, float).tolist(), tau_e.tolist()
         stop_any = 0
         for _ in range(substeps):
-            th, thd, f, stop = rk4_step(
-                lambda a, b, c: self._derivative(a, b, c, f_cmd, tau_e), th, thd, f, h)
+            y, stop = rk4_step_flat(lambda a: self._derivative(a, f_cmd_list, tau_e_list), y, h)
             stop_any |= stop
+        th, thd, f = np.array(y[:3]), np.array(y[3:6]), np.array(y[6:])
         if self.tau_f <= 0.0 and not self.holding:
             f = f_cmd.copy()
         return th, thd, f, stop_any

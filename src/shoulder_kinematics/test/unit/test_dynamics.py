@@ -22,7 +22,8 @@ import math
 import numpy as np
 import pytest
 from shoulder_description import load_parameters, parameters_from_dict, ShoulderParameters
-from shoulder_kinematics.dynamics import ShoulderDynamics, solve_spd3
+from shoulder_kinematics.dynamics import (rk4_step, rk4_step_flat, ShoulderDynamics,
+                                          solve_spd3)
 from shoulder_kinematics.kinematics import ShoulderKinematics
 from shoulder_testing.paths import description_yaml
 import yaml
@@ -30,6 +31,7 @@ import yaml
 YAML = description_yaml()
 LIM = math.pi / 6
 H = 1e-6
+EPS = np.finfo(float).eps
 
 FULL_INERTIA_COM = [[0.05, 0.004, -0.003], [0.004, 0.045, 0.006], [-0.003, 0.006, 0.02]]
 FULL_COM = (0.02, -0.015, 0.25)
@@ -402,3 +404,37 @@ def test_solve_spd3_raises_on_indefinite_with_positive_determinant(m):
     assert np.linalg.det(m) > 0.0 and np.linalg.eigvalsh(m).min() < 0.0
     with pytest.raises(np.linalg.LinAlgError, match='not positive definite'):
         solve_spd3(m, np.ones(3))
+
+
+def test_rk4_step_flat_is_rk4_step_and_fourth_order():
+    """
+    rk4_step_flat on a flat list against rk4_step on (theta, theta_dot, x) and the exact answer.
+
+    The ODE: theta'' = -w^2 theta (a harmonic oscillator) and x' = -x, whose solution is known.
+    Both steppers take the same stages, so they agree to rounding; the classical RK4's global
+    error falls as h^4, so halving h divides it by 16 (12..20 allowed: the next term of the
+    error's expansion at these step sizes).
+    """
+    w = 3.0
+
+    def split(th, thd, x):
+        return thd, -w * w * th, -x, 1
+
+    def flat(y):
+        return [y[1], -w * w * y[0], -y[2]], 1
+
+    def exact(t):
+        return [math.cos(w * t), -w * math.sin(w * t), math.exp(-t)]
+
+    errors = []
+    for n in (50, 100, 200):
+        h = 1.0 / n
+        y, a = [1.0, 0.0, 1.0], (np.array([1.0]), np.array([0.0]), np.array([1.0]))
+        for _ in range(n):
+            y, stop = rk4_step_flat(flat, y, h)
+            *a, _ = rk4_step(split, *a, h)
+        assert stop == 1
+        np.testing.assert_allclose(y, [float(v[0]) for v in a], rtol=0, atol=8 * EPS)
+        errors.append(max(abs(u - v) for u, v in zip(y, exact(1.0))))
+    for coarse, fine in zip(errors, errors[1:]):
+        assert 12.0 < coarse / fine < 20.0, errors

@@ -30,9 +30,10 @@ WIRED_TOPICS = frozenset((contract.ACTUATOR_STATES, contract.EXTERNAL_TORQUE,
 DATA_TOPICS = frozenset(t.name for t in contract.TOPICS
                         if t.name not in (contract.DIAGNOSTICS, contract.REFERENCE,
                                           contract.REFERENCE_STATUS))
-# messages: the outbox is published at once when it holds this many (in realtime it is published
-# between deadlines; this bounds it when the loop has no slack for a while, about 0.2 s at 1 kHz)
-OUTBOX_LIMIT = 2000
+# messages: beyond this many, each message put in the outbox has its oldest one published at once
+# (in realtime the outbox is published between deadlines; when the loop has no slack it pays
+# for its own messages as it makes them, never in a burst; about 20 samples at 10 messages each)
+OUTBOX_LIMIT = 200
 GRAPH_CACHE = 0.01         # [s]: a local subscription asks the graph for its publishers this often
 SLICE = 0.002              # [s] wall: a run of the queue, then the loop looks at its timer
 # [s] wall: the executor gets a turn at least this often, even when the loop is behind or in
@@ -124,7 +125,7 @@ class LocalBus:
         self.timer: LoopTimer | None = None
         self.loop: CompositionLoop | None = None     # set by the node runtime
         self.delivered = 0
-        self.forced_flushes = 0           # the outbox reached OUTBOX_LIMIT (no slack)
+        self.forced_flushes = 0           # messages sent from a full outbox (no slack)
         self.stages = StageTimes()
         self.callback_errors: dict[str, int] = {}
         self.last_error = ''
@@ -154,23 +155,23 @@ class LocalBus:
         if pub.wired:
             self.queue.append((pub.topic_name, msg))
         self.outbox.append((pub, msg))
-        if len(self.outbox) >= OUTBOX_LIMIT:
+        if len(self.outbox) > OUTBOX_LIMIT:
             self.forced_flushes += 1
-            self.flush()
+            self.flush(limit=len(self.outbox) - OUTBOX_LIMIT)
 
-    def flush(self, until: float | None = None):
+    def flush(self, until: float | None = None, limit: int | None = None):
         """
         Publish the outbox over DDS, in the order the messages were published.
 
         until: a time.monotonic() after which no further message is begun (at least one is
-        published); None: all. A publisher never waits for its readers: its history
-        (contract.PUBLISH_QOS) holds what a reader that falls behind (the recorder) has not
-        read yet.
+        published); limit: at most this many; None: all. A publisher never waits for its
+        readers: its history (contract.PUBLISH_QOS) holds what a reader that falls behind
+        (the recorder) has not read yet.
         """
         out = self.outbox
         begin = time.perf_counter()
         n = 0
-        while out:
+        while out and (limit is None or n < limit):
             pub, msg = out.popleft()
             pub.publisher.publish(msg)
             pub.sent += 1
@@ -418,7 +419,7 @@ class CompositionLoop:
                       f'{self.bus.last_error}', values
         if new['missed'] or new['overruns'] or new['forced']:
             return 1, (f'{new["overruns"]} iterations overran their period, '
-                       f'{new["missed"]} deadlines were missed and the DDS outbox was full '
-                       f'{new["forced"]} times since the last report'), values
+                       f'{new["missed"]} deadlines were missed and {new["forced"]} messages '
+                       f'went out from a full DDS outbox since the last report'), values
         return 0, f'composed: {self.iterations} iterations, {self.bus.delivered} deliveries', \
             values

@@ -120,9 +120,12 @@ def test_the_outbox_waits_for_the_loop_and_is_bounded(bus):
     assert len(wire) == 1
     bus.flush()
     assert [m for _, m in wire] == list(range(10))
-    for k in range(composition.OUTBOX_LIMIT):
+    wire.clear()
+    for k in range(composition.OUTBOX_LIMIT + 3):
         pub.publish(k)
-    assert bus.forced_flushes == 1 and not bus.outbox
+    # beyond the limit each new message sends the oldest one: no burst, the order kept
+    assert bus.forced_flushes == 3 and len(bus.outbox) == composition.OUTBOX_LIMIT
+    assert [m for _, m in wire] == [0, 1, 2]
 
 
 class Executor:

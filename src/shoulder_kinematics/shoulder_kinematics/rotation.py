@@ -157,8 +157,8 @@ def rotation_from_quaternion(q) -> np.ndarray:
 
 
 def _swing_twist(theta):
-    """Return cos(tilt), the half angles' cosines and sines and R's quaternion (w, z), w >= 0."""
-    tx, ty, tz = (float(v) for v in theta)
+    """Return cos(tilt), the half angles' cosines and sines and R's quaternion (w, z)."""
+    tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
     hx, hy, hz = 0.5 * tx, 0.5 * ty, 0.5 * tz
     cx, sx, cy, sy, cz, sz = (math.cos(hx), math.sin(hx), math.cos(hy), math.sin(hy),
                               math.cos(hz), math.sin(hz))

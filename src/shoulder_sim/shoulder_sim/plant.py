@@ -210,9 +210,12 @@ class PlantSimulator:
         stop = (LENGTH_STOP if self.k_stop > 0.0 and self._end_stops(f_total, ls, l_dot)
                 else 0)
         m6, v, g = self.dynamics.model_floats((tx, ty, tz), (dx, dy, dz))
-        # (dl/dtheta)^T F, seed eq. 15, less V, G and tau_e
-        rhs = [sum(row[k] * f for row, f in zip(jt, f_total)) - v[k] - g[k] - tau_e[k]
-               for k in range(3)]
+        # (dl/dtheta)^T F, seed eq. 15, less V, G and tau_e (four actuators)
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = jt
+        f0, f1, f2, f3 = f_total
+        rhs = [a0 * f0 + b0 * f1 + c0 * f2 + d0 * f3 - v[0] - g[0] - tau_e[0],
+               a1 * f0 + b1 * f1 + c1 * f2 + d1 * f3 - v[1] - g[1] - tau_e[1],
+               a2 * f0 + b2 * f1 + c2 * f2 + d2 * f3 - v[2] - g[2] - tau_e[2]]
         if self._environment:                      # the wall and the friction
             env = self.environment_torque(np.array((tx, ty, tz)), np.array((dx, dy, dz)))
             rhs = [r - float(e) for r, e in zip(rhs, env)]

@@ -9,7 +9,8 @@ shoulder_sim's plant). See docs/writing_a_driver.md.
 from __future__ import annotations
 
 import numpy as np
-from shoulder_kinematics.dynamics import hold_force, rk4_step, ShoulderDynamics
+from shoulder_kinematics.dynamics import (hold_force, rk4_step_flat, ShoulderDynamics,
+                                          solve_spd3_floats)
 
 SUBSTEPS = 2
 
@@ -60,19 +61,26 @@ class MockMachine:
 
     def step(self, force_command):
         """One period driven by the set-points [N] (clipped at the force limits)."""
-        f_cmd = np.clip(np.asarray(force_command, dtype=float), self.f_min, self.f_max)
+        f_cmd = np.clip(np.asarray(force_command, dtype=float), self.f_min, self.f_max).tolist()
         self.holding = False
-        tau_e = self.tau_e()
+        tau_e = self.tau_e().tolist()
         h = self.period / SUBSTEPS
+        tau_f = self.tau_f
 
-        def derivative(th, thd, f):
-            tau = self.dynamics.actuator_torque(th, f)
-            return (thd, self.dynamics.forward_dynamics(th, thd, tau, tau_e),
-                    (f_cmd - f) / self.tau_f, False)
-        th, thd, f = self.theta, self.theta_dot, self.forces
+        def derivative(y):      # y: theta, theta_dot, forces, as floats (rk4_step_flat)
+            th, thd, f = y[:3], y[3:6], y[6:]
+            _, _, jt = self.kin.jacobians_floats(*th)
+            m6, v, g = self.dynamics.model_floats(th, thd)
+            # eq. 14: M theta_ddot = (dl/dtheta)^T F - V - G - tau_e
+            rhs = [sum(row[k] * fi for row, fi in zip(jt, f)) - v[k] - g[k] - tau_e[k]
+                   for k in range(3)]
+            return [*thd, *solve_spd3_floats(m6, rhs),
+                    *((c - fi) / tau_f for c, fi in zip(f_cmd, f))], False
+        y = [*self.theta.tolist(), *self.theta_dot.tolist(), *self.forces.tolist()]
         for _ in range(SUBSTEPS):
-            th, thd, f, _ = rk4_step(derivative, th, thd, f, h)
-        self.theta, self.theta_dot, self.forces = th, thd, f
+            y, _ = rk4_step_flat(derivative, y, h)
+        self.theta, self.theta_dot = np.array(y[:3]), np.array(y[3:6])
+        self.forces = np.array(y[6:])
         self.time += self.period
 
     def _balance(self):

@@ -131,12 +131,14 @@ class ShoulderKinematics:
         return np.linalg.norm(b - self._a_np[None, :, :], axis=2)
 
     # ------------------------------------------------------------------ Jacobians
-    def _jacobians(self, tx: float, ty: float, tz: float):
+    def jacobians_floats(self, tx: float, ty: float, tz: float):
         """
-        (lengths, dl/domega rows, dl/dtheta rows) as float lists (the hot path of FK).
+        (lengths, dl/domega rows, dl/dtheta rows) as float lists, at (tx, ty, tz) [rad].
 
-        Uses the structure of seed eqs. 5-6: base points lie in z = 0 (so
-        b x s = (a x b) / l) and the moving points have no x part.
+        The hot path of FK, the plant's RK4 stages and the plausibility checks (no numpy per
+        call; jacobian_omega and jacobian_theta are its numpy form). Uses the structure of
+        seed eqs. 5-6: base points lie in z = 0 (so b x s = (a x b) / l) and the moving
+        points have no x part.
         """
         cz, sz = math.cos(tz), math.sin(tz)
         # columns 2 and 3 of R; the first column of R is also the first column of E(theta)
@@ -161,11 +163,13 @@ class ShoulderKinematics:
 
     def jacobian_omega(self, theta) -> np.ndarray:
         """dl/domega (4x3) [m/rad]: l_dot = J omega, omega in the base frame (seed eq. 8)."""
-        return np.array(self._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))[1])
+        tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
+        return np.array(self.jacobians_floats(tx, ty, tz)[1])
 
     def jacobian_theta(self, theta) -> np.ndarray:
         """dl/dtheta = (dl/domega) E(theta) (4x3) [m/rad]: l_dot = J_theta theta_dot."""
-        return np.array(self._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))[2])
+        tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
+        return np.array(self.jacobians_floats(tx, ty, tz)[2])
 
     def conditioning(self, theta) -> float:
         """
@@ -248,8 +252,8 @@ class ShoulderKinematics:
         """
         J^T J, -J^T r and the rows (J_i, r_i) at theta, r_i = l_i(theta) - ls_i.
 
-        The limb loop is _jacobians' fused with the normal-equation sums: FK's hot path, a
-        third faster than calling _jacobians and summing its lists (the FK tests cover this
+        The limb loop is jacobians_floats' fused with the normal-equation sums: FK's hot path, a
+        third faster than calling jacobians_floats and summing its lists (the FK tests cover this
         copy, the Jacobian tests the other).
         """
         cz, sz = math.cos(tz), math.sin(tz)
@@ -382,7 +386,7 @@ class ShoulderKinematics:
                                           f'got {vals[i]}')
         th = np.array([float(x) for x in theta0])
         for it in range(1, max_iterations + 1):
-            ls, _, jt = self._jacobians(float(th[0]), float(th[1]), float(th[2]))
+            ls, _, jt = self.jacobians_floats(float(th[0]), float(th[1]), float(th[2]))
             j = np.array([jt[i] for i in use])
             r = np.array([ls[i] - vals[i] for i in use])
             try:

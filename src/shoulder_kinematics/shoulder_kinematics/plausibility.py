@@ -155,7 +155,7 @@ class PlausibilityChecks:
         m = ((m00, m01, m02), (m01, m11, m12), (m02, m12, m22))
         a0, a1, a2 = (float(a) for a in theta_ddot)
         implied = [r0 * a0 + r1 * a1 + r2 * a2 + v[k] + g[k] for k, (r0, r1, r2) in enumerate(m)]
-        _, _, jt = self.kin._jacobians(*th)                  # dl/dtheta, 4 rows
+        _, _, jt = self.kin.jacobians_floats(*th)                  # dl/dtheta, 4 rows
         cap = [sum(abs(row[k]) for row in jt) * self.fmax for k in range(3)]
         # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
         e = euler_rate_matrix(th).tolist()

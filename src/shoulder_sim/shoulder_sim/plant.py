@@ -168,7 +168,7 @@ class PlantSimulator:
 
     def hold_force_now(self, theta, theta_dot) -> np.ndarray:
         """Return the locked actuators' forces at (theta, theta_dot) [N]."""
-        ls, _, jt = self.kin._jacobians(float(theta[0]), float(theta[1]), float(theta[2]))
+        ls, _, jt = self.kin.jacobians_floats(float(theta[0]), float(theta[1]), float(theta[2]))
         l_dot = np.array(jt) @ theta_dot
         return (self.hold_forces - self.k_hold * (np.array(ls) - self.hold_lengths)
                 - self.c_hold * l_dot)
@@ -198,7 +198,7 @@ class PlantSimulator:
         Written out in floats (rk4_step_flat): it runs in every RK4 stage of every period.
         """
         tx, ty, tz, dx, dy, dz = y[:6]
-        ls, _, jt = self.kin._jacobians(tx, ty, tz)
+        ls, _, jt = self.kin.jacobians_floats(tx, ty, tz)
         l_dot = [a * dx + b * dy + c * dz for a, b, c in jt]
         if self.holding:       # valves centred: the oil column's force, no force loop
             forces = [f0 - self.k_hold * (li - l0) - self.c_hold * ld for f0, li, l0, ld
@@ -385,7 +385,7 @@ class PlantSimulator:
                                        self.act.damping_coefficient())
 
     def _hyd_derivative(self, th, thd, hs, u, tau_e):
-        ls, _, jt = self.kin._jacobians(float(th[0]), float(th[1]), float(th[2]))
+        ls, _, jt = self.kin.jacobians_floats(float(th[0]), float(th[1]), float(th[2]))
         j = np.array(jt)
         ls = np.array(ls)
         l_dot = j @ thd
@@ -416,7 +416,7 @@ class PlantSimulator:
             lam_mech = max(self._hydraulic_mech_eigenvalue(self.kin.lengths(th)),
                            self._joint_eigenvalue(dt))
             for _ in range(n_drive):
-                ls, _, jt = self.kin._jacobians(float(th[0]), float(th[1]), float(th[2]))
+                ls, _, jt = self.kin.jacobians_floats(float(th[0]), float(th[1]), float(th[2]))
                 ls, l_dot = np.array(ls), np.array(jt) @ thd
                 drive = self._drive_rod_motion(ls, l_dot)
                 if holding:

@@ -84,7 +84,7 @@ def test_ik_single_and_batched_use_the_definition(params):
 
 
 def test_fk_normal_equations_agree_with_jacobians_and_lengths(params):
-    """_normal_equations (FK's loop) and _jacobians (the Jacobian API) take R the same way."""
+    """_normal_equations (FK's loop) and jacobians_floats (the Jacobian API) take R alike."""
     kin = ShoulderKinematics(params)
     rng = np.random.default_rng(75)
     for t in WORKSPACE[:50]:

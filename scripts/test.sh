@@ -7,8 +7,9 @@
 #       the library tests (-m "not integration") once more with
 #       OPENBLAS_CORETYPE=TYPE, another BLAS kernel than the machine's default,
 #       so that a test that passes only with one kernel's rounding fails here.
-#       Without TYPE: Haswell on a CPU with AVX-512 (default kernel SkylakeX),
-#       else Prescott. The pytest arguments apply to the first run only.
+#       Without TYPE: Haswell unless numpy already runs Haswell's kernel here (a
+#       CPU with AVX2), else Prescott. The pytest arguments apply to the first run
+#       only.
 #
 # Exit code: pytest's, except that "no tests collected" (5) is a failure; with
 # --second-coretype non-zero if either run failed.
@@ -27,15 +28,12 @@ case "${1:-}" in
         fi ;;
 esac
 if [ "$second" = auto ]; then
-    if grep -qw avx512f /proc/cpuinfo 2>/dev/null; then
-        second=Haswell
-    elif grep -qw sse3 /proc/cpuinfo 2>/dev/null || grep -qw pni /proc/cpuinfo 2>/dev/null; then
-        second=Prescott
-    else
+    if ! grep -qw sse3 /proc/cpuinfo 2>/dev/null && ! grep -qw pni /proc/cpuinfo 2>/dev/null; then
         echo "test.sh: ERROR: --second-coretype: not an x86 CPU with SSE3 (see /proc/cpuinfo);" \
              "name an OpenBLAS core type with --second-coretype=TYPE" >&2
         exit 2
     fi
+    # chosen below, once numpy is installed: a kernel other than the one numpy picks here
 fi
 
 bash scripts/setup.sh
@@ -93,6 +91,15 @@ fi
 
 if [ -n "$second" ]; then
     default_kernel="$(blas_kernel)"
+    if [ "$second" = auto ]; then
+        # Haswell (AVX2) unless it is the default here (some AVX-512 CPUs run Haswell's
+        # kernel), else Prescott (SSE3)
+        if [ "$default_kernel" != Haswell ] && grep -qw avx2 /proc/cpuinfo 2>/dev/null; then
+            second=Haswell
+        else
+            second=Prescott
+        fi
+    fi
     export OPENBLAS_CORETYPE="$second"
     kernel="$(blas_kernel)"
     echo "test.sh: library tests again with OPENBLAS_CORETYPE=$second (BLAS kernel: $kernel;" \

@@ -189,6 +189,16 @@ def bringup_cmd(args: list[str]) -> list[str]:
     return [executable('shoulder_bringup', 'bringup')] + args
 
 
+def separate_by_default(args: list[str]) -> bool:
+    """
+    Return True if bringup with args would compose by default but bench means separate.
+
+    Realtime with the simulated plant and neither --compose nor --separate (cli.parse_args).
+    """
+    return ('realtime' in args and '--compose' not in args and '--separate' not in args
+            and '--no-plant' not in args)
+
+
 def run_bringup(workdir: str, name: str, extra: list[str], *,
                 namespace: str = '/shoulder', domain=None, timeout: float = 300.0,
                 wrap: list[str] | None = None, on_line=None) -> dict:
@@ -201,6 +211,8 @@ def run_bringup(workdir: str, name: str, extra: list[str], *,
     if domain is None:
         domain, own_lock = lock_domain()
     out = os.path.join(workdir, name)
+    if separate_by_default(extra):
+        extra = extra + ['--separate']     # bench's separate-process rows stay separate
     cmd = (wrap or []) + bringup_cmd(['--scenario', 'free_motion', '--no-report',
                                       '--domain-id', str(domain), '--output-dir', out,
                                       '--namespace', namespace] + extra)

@@ -344,6 +344,9 @@ def run(argv=None) -> int:
                      f'{options.rate:g} Hz, {options.duration:g} s simulated, namespace '
                      f'{options.namespace}, output {options.output_dir}')
         console.info(f'DDS: {discovery}')
+        if options.composed_by_default:
+            console.info('realtime: the plant, the estimator and the controller composed in '
+                         'one process (the realtime default; --separate for one process each)')
         ride = RideOut(options.reactivate_after) if options.reactivate_after else None
         if ride is not None:
             console.info(f'--reactivate-after {ride.settle:g} s: a fault that may pass holds the '

@@ -83,7 +83,14 @@ def parser() -> argparse.ArgumentParser:
                          'process and one loop thread (shoulder_bringup composed: the samples '
                          'pass in process, every topic still on DDS). With --no-plant: the '
                          'driver runs composed with them in its own process (composed '
-                         '--hardware ...), started outside; bringup starts only the recorder')
+                         '--hardware ...), started outside; bringup starts only the recorder. '
+                         'The default in realtime with the simulated plant (--separate: not)')
+    ap.add_argument('--separate', action='store_true',
+                    help='one process per node (the default in lockstep and hardware mode; in '
+                         'realtime with the simulated plant bringup composes them unless '
+                         '--separate: the composed loop answers every sample where separate '
+                         'processes take the safe state, docs/benchmarks.md). Needed by '
+                         '--one-control-process and --reactivate-after in realtime')
     ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
                     help='SCHED_FIFO priority N (1..98) for the plant, estimator and controller '
                          'processes (parameter sched_priority), the recorder at N-10 (below the '
@@ -143,6 +150,17 @@ def parse_args(argv) -> argparse.Namespace:
     if not a.heartbeat_timeout > contract.HEARTBEAT_PERIOD:
         ap.error(f'--heartbeat-timeout must exceed the heartbeat period '
                  f'({contract.HEARTBEAT_PERIOD:g} s)')
+    if a.compose and a.separate:
+        ap.error('--compose and --separate exclude each other')
+    # realtime with the simulated plant runs composed unless --separate (docs/running.md)
+    a.composed_by_default = (a.mode == 'realtime' and not a.no_plant and not a.compose
+                             and not a.separate)
+    for option, given in (('--one-control-process', a.one_control_process),
+                          ('--reactivate-after', a.reactivate_after)):
+        if given and a.composed_by_default:
+            ap.error(f'{option} needs one process per node: in realtime bringup composes the '
+                     f'plant, the estimator and the controller by default; add --separate')
+    a.compose = a.compose or a.composed_by_default
     if a.compose and a.one_control_process:
         ap.error('--compose and --one-control-process exclude each other (--compose already '
                  'runs the estimator and the controller in one process, with the plant)')
@@ -184,6 +202,7 @@ class RunOptions:
     send_reference: bool
     report: bool
     reactivate_after: float = 0.0
+    composed_by_default: bool = False    # realtime with the plant, no --separate
     view: bool = False
     view_host: str = '127.0.0.1'
     view_port: int = 8765

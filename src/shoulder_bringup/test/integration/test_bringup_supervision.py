@@ -94,6 +94,8 @@ def start(procs, tmp_path, *extra, scenario=None, mode='realtime', name='bringup
             '--domain-id', str(dom), '--mode', mode, *extra]
     if mode == 'realtime':
         argv += ['--rate', str(RATE)]
+        if '--compose' not in extra:      # these tests supervise one process per node
+            argv += ['--separate']
     return procs.start(name, argv, rg.ros_env(dom)), out
 
 

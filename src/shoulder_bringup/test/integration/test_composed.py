@@ -116,28 +116,34 @@ def test_every_command_seen_outside_answers_a_sample_seen_outside(ros_graph):
     assert len(seen) >= 100 and seen <= sample_stamps, sorted(seen - sample_stamps)[:5]
 
 
-def bringup(procs, tmp_path, *extra):
+def bringup(procs, tmp_path, *extra, compose=True):
+    """Start bringup in realtime with --compose (compose False: without, the realtime default)."""
     sc = rg.write_scenario(tmp_path / 'hold.yaml', **HOLD)
     out = tmp_path / 'out'
     dom = procs.domain()
     argv = [rg.executable_path('shoulder_bringup', 'bringup'), '--scenario', str(sc),
             '--output-dir', str(out), '--domain-id', str(dom), '--mode', 'realtime',
-            '--rate', str(RATE), '--no-report', '--compose', *extra]
+            '--rate', str(RATE), '--no-report', *(['--compose'] if compose else []), *extra]
     return procs.start('bringup', argv, rg.ros_env(dom)), out
 
 
-@pytest.mark.parametrize('fault', ['killed', 'hung'])
+@pytest.mark.parametrize('fault,compose', [('killed', True), ('hung', True),
+                                           ('killed', False)],
+                         ids=['killed', 'hung', 'killed-realtime-default'])
 def test_a_dead_or_hung_composed_process_is_a_fault_with_a_complete_recording(procs, tmp_path,
-                                                                              fault):
+                                                                              fault, compose):
     """
     SIGKILL or SIGSTOP to the composed process mid-run is a fault bringup names.
 
     bringup names it (died / stopped), exits 1, stops everything, and the recording is
-    finished and readable.
+    finished and readable. Without --compose, realtime with the plant is composed too (the
+    realtime default), and bringup says so.
     """
     from shoulder_bringup.recording import read_recording
-    p, out = bringup(procs, tmp_path)
+    p, out = bringup(procs, tmp_path, compose=compose)
     pid = int(procs.wait_log('bringup', r'started composed \(pid (\d+)\)', 60, p).group(1))
+    if not compose:
+        assert 'composed in one process (the realtime default' in procs.log('bringup')
     procs.wait_log('bringup', r'sim t = +[1-9]', 90, p)
     os.kill(pid, signal.SIGKILL if fault == 'killed' else signal.SIGSTOP)
     try:

@@ -35,6 +35,8 @@ def bringup(procs, tmp_path, *extra, duration=6.0, mode='realtime', scenario=Non
             *extra]
     if mode == 'realtime':
         argv += ['--rate', str(RATE)]
+        if '--compose' not in extra:      # LAYOUTS' separate: one process per node
+            argv += ['--separate']
     return procs.start('bringup', argv, rg.ros_env(dom)), out, dom
 
 

@@ -20,6 +20,36 @@ def test_defaults_and_namespace_option():
     assert cli.parse_args(['--namespace', '/robot_2']).namespace == '/robot_2'
 
 
+@pytest.mark.parametrize('argv, composed, by_default', [
+    ([], False, False),                                       # lockstep: one process per node
+    (['--compose'], True, False),
+    (['--mode', 'realtime'], True, True),                     # realtime with the plant
+    (['--mode', 'realtime', '--separate'], False, False),
+    (['--mode', 'realtime', '--compose'], True, False),
+    (['--mode', 'realtime', '--no-plant'], False, False),     # hardware mode
+    (['--mode', 'realtime', '--separate', '--one-control-process'], False, False),
+    (['--mode', 'realtime', '--separate', '--reactivate-after', '1'], False, False),
+])
+def test_realtime_with_the_plant_runs_composed_unless_separate(argv, composed, by_default):
+    a = cli.parse_args(argv)
+    assert (a.compose, a.composed_by_default) == (composed, by_default)
+
+
+@pytest.mark.parametrize('argv, says', [
+    (['--compose', '--separate'], '--compose and --separate exclude each other'),
+    (['--mode', 'realtime', '--one-control-process'], '--one-control-process needs one '
+                                                      'process per node'),
+    (['--mode', 'realtime', '--reactivate-after', '1'], '--reactivate-after needs one process '
+                                                        'per node'),
+])
+def test_options_that_need_separate_processes_say_so(argv, says, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.parse_args(argv)
+    assert exc.value.code == 2
+    err = ' '.join(capsys.readouterr().err.split())
+    assert says in err and ('--separate' in err)
+
+
 @pytest.mark.parametrize('bad', ['shoulder', '/2x', '/a//b', '/a-b', ''])
 def test_bad_namespace_is_refused(bad, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -61,8 +61,9 @@ class ShoulderDynamics:
         """
         (M, V, G) at (theta, theta_dot) as floats: M's upper triangle row by row, V, G.
 
-        Written out in floats (the numpy form of the same formulas is mass_matrix, coriolis
-        and gravity below): this runs every control period and in every integrator stage.
+        Written out in floats (the numpy form of the same formulas is mass_matrix and coriolis
+        below; G is _gravity_entries, which gravity shares): this runs every control period
+        and in every integrator stage.
         """
         tx, ty, tz = float(theta[0]), float(theta[1]), float(theta[2])
         dx, dy, dz = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])

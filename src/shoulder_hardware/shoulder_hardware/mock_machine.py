@@ -9,8 +9,7 @@ shoulder_sim's plant). See docs/writing_a_driver.md.
 from __future__ import annotations
 
 import numpy as np
-from shoulder_kinematics.dynamics import (hold_force, rk4_step_flat, ShoulderDynamics,
-                                          solve_spd3_floats)
+from shoulder_kinematics.dynamics import hold_force, rk4_step_flat, ShoulderDynamics
 
 SUBSTEPS = 2
 
@@ -70,12 +69,8 @@ class MockMachine:
         def derivative(y):      # y: theta, theta_dot, forces, as floats (rk4_step_flat)
             th, thd, f = y[:3], y[3:6], y[6:]
             _, _, jt = self.kin.jacobians_floats(*th)
-            m6, v, g = self.dynamics.model_floats(th, thd)
-            # eq. 14: M theta_ddot = (dl/dtheta)^T F - V - G - tau_e
-            rhs = [sum(row[k] * fi for row, fi in zip(jt, f)) - v[k] - g[k] - tau_e[k]
-                   for k in range(3)]
-            return [*thd, *solve_spd3_floats(m6, rhs),
-                    *((c - fi) / tau_f for c, fi in zip(f_cmd, f))], False
+            acc = self.dynamics.forward_dynamics_floats(th, thd, jt, f, tau_e)    # eq. 14
+            return [*thd, *acc, *((c - fi) / tau_f for c, fi in zip(f_cmd, f))], False
         y = [*self.theta.tolist(), *self.theta_dot.tolist(), *self.forces.tolist()]
         for _ in range(SUBSTEPS):
             y, _ = rk4_step_flat(derivative, y, h)

@@ -85,23 +85,27 @@ class ShoulderDynamics:
         m11 = cx * b1 - sx * b2
         m12 = cx * c1 - sx * c2
         m22 = e3x * c0 + e3y * c1 + e3z * c2
-        # omega_b = E_b theta_dot; E_b_dot theta_dot (see rotation.body_rate_matrix_dot)
-        wx = dx - sy * dz
-        wy = cx * dy + sx * cy * dz
-        wz = -sx * dy + cx * cy * dz
+        wx, wy, wz, jx, jy, jz = self._body_rate_and_momentum(cx, sx, cy, sy, dx, dy, dz)
+        # E_b_dot theta_dot (see rotation.body_rate_matrix_dot)
         px = -cy * dy * dz
         py = -sx * dx * dy + (cx * cy * dx - sx * sy * dy) * dz
         pz = -cx * dx * dy + (-sx * cy * dx - cx * sy * dy) * dz
         # h = I p + omega_b x (I omega_b)
-        jx = i00 * wx + i01 * wy + i02 * wz
-        jy = i01 * wx + i11 * wy + i12 * wz
-        jz = i02 * wx + i12 * wy + i22 * wz
         hx = i00 * px + i01 * py + i02 * pz + wy * jz - wz * jy
         hy = i01 * px + i11 * py + i12 * pz + wz * jx - wx * jz
         hz = i02 * px + i12 * py + i22 * pz + wx * jy - wy * jx
         v = (hx, cx * hy - sx * hz, e3x * hx + e3y * hy + e3z * hz)
         return ((m00, m01, m02, m11, m12, m22), v,
                 self._gravity_entries(cx, sx, cy, sy, cz, sz))
+
+    def _body_rate_and_momentum(self, cx, sx, cy, sy, dx, dy, dz):
+        """omega_b = E_b theta_dot and I_C omega_b, in floats (model and the observer's term)."""
+        (i00, i01, i02), (_, i11, i12), (_, _, i22) = self._i_list
+        wx = dx - sy * dz
+        wy = cx * dy + sx * cy * dz
+        wz = -sx * dy + cx * cy * dz
+        return (wx, wy, wz, i00 * wx + i01 * wy + i02 * wz, i01 * wx + i11 * wy + i12 * wz,
+                i02 * wx + i12 * wy + i22 * wz)
 
     def _gravity_entries(self, cx, sx, cy, sy, cz, sz) -> tuple[float, float, float]:
         """G from the angles' cosines and sines, in floats (gravity and model call it)."""
@@ -151,14 +155,7 @@ class ShoulderDynamics:
         tx, ty = float(theta[0]), float(theta[1])
         cx, sx, cy, sy = math.cos(tx), math.sin(tx), math.cos(ty), math.sin(ty)
         dx, dy, dz = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])
-        (i00, i01, i02), (_, i11, i12), (_, _, i22) = self._i_list
-        # omega_b = E_b theta_dot, j = I_C omega_b (as in model)
-        wx = dx - sy * dz
-        wy = cx * dy + sx * cy * dz
-        wz = -sx * dy + cx * cy * dz
-        jx = i00 * wx + i01 * wy + i02 * wz
-        jy = i01 * wx + i11 * wy + i12 * wz
-        jz = i02 * wx + i12 * wy + i22 * wz
+        wx, wy, wz, jx, jy, jz = self._body_rate_and_momentum(cx, sx, cy, sy, dx, dy, dz)
         # u = omega_b x j; E_b_dot^T j - E_b^T u, E_b_dot's rows as in model's p = E_b_dot td
         ux, uy, uz = wy * jz - wz * jy, wz * jx - wx * jz, wx * jy - wy * jx
         return np.array([
@@ -187,6 +184,22 @@ class ShoulderDynamics:
     def actuator_torque(self, theta, forces) -> np.ndarray:
         """Generalized torque of the four actuator forces: tau = (dl/dtheta)^T F [N m]."""
         return self.kinematics.jacobian_theta(theta).T @ np.asarray(forces, dtype=float)
+
+    def forward_dynamics_floats(self, theta, theta_dot, jt, forces, tau_e):
+        """
+        theta_ddot of eq. 14 in floats: M^-1 ((dl/dtheta)^T F - V - G - tau_e).
+
+        jt: dl/dtheta's four rows (jacobians_floats at theta), forces: the four actuator
+        forces [N], tau_e: the generalized torque on the environment [N m]; all sequences of
+        floats. forward_dynamics is the numpy form.
+        """
+        m6, v, g = self.model_floats(theta, theta_dot)
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = jt
+        f0, f1, f2, f3 = forces
+        return solve_spd3_floats(m6, (
+            a0 * f0 + b0 * f1 + c0 * f2 + d0 * f3 - v[0] - g[0] - tau_e[0],
+            a1 * f0 + b1 * f1 + c1 * f2 + d1 * f3 - v[1] - g[1] - tau_e[1],
+            a2 * f0 + b2 * f1 + c2 * f2 + d2 * f3 - v[2] - g[2] - tau_e[2]))
 
     def forward_dynamics(self, theta, theta_dot, tau, tau_e=None) -> np.ndarray:
         """theta_ddot = M^-1 (tau - V - G - tau_e) (seed eq. 14), all generalized torques."""

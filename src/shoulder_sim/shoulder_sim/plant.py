@@ -13,8 +13,7 @@ import math
 
 import numpy as np
 from shoulder_description import ShoulderParameters
-from shoulder_kinematics.dynamics import (rk4_step, rk4_step_flat, ShoulderDynamics,
-                                          solve_spd3, solve_spd3_floats)
+from shoulder_kinematics.dynamics import rk4_step, rk4_step_flat, ShoulderDynamics, solve_spd3
 from shoulder_kinematics.rotation import tilt_twist, tilt_twist_angles
 from shoulder_sim import hydraulics as hyd
 
@@ -191,40 +190,38 @@ class PlantSimulator:
                 stop = True
         return stop
 
-    def _derivative(self, y, f_cmd, tau_e):
+    def _derivative(self, y, f_cmd, tau_e, held):
         """
         d/dt of the state y = theta (3), theta_dot (3), forces (4), all floats; and the stops.
 
         Written out in floats (rk4_step_flat): it runs in every RK4 stage of every period.
+        held: (hold_forces, hold_lengths) as float lists while the valves are centred, else None.
         """
         tx, ty, tz, dx, dy, dz = y[:6]
+        theta, theta_dot = (tx, ty, tz), (dx, dy, dz)
         ls, _, jt = self.kin.jacobians_floats(tx, ty, tz)
         l_dot = [a * dx + b * dy + c * dz for a, b, c in jt]
-        if self.holding:       # valves centred: the oil column's force, no force loop
-            forces = [f0 - self.k_hold * (li - l0) - self.c_hold * ld for f0, li, l0, ld
-                      in zip(self.hold_forces.tolist(), ls,
-                             np.asarray(self.hold_lengths, float).tolist(), l_dot)]
+        if held is not None:   # valves centred: the oil column's force, no force loop
+            forces = [f0 - self.k_hold * (li - l0) - self.c_hold * ld
+                      for f0, li, l0, ld in zip(held[0], ls, held[1], l_dot)]
         else:
             forces = y[6:]
         f_total = list(forces)
         stop = (LENGTH_STOP if self.k_stop > 0.0 and self._end_stops(f_total, ls, l_dot)
                 else 0)
-        m6, v, g = self.dynamics.model_floats((tx, ty, tz), (dx, dy, dz))
-        # (dl/dtheta)^T F, seed eq. 15, less V, G and tau_e (four actuators)
-        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = jt
-        f0, f1, f2, f3 = f_total
-        rhs = [a0 * f0 + b0 * f1 + c0 * f2 + d0 * f3 - v[0] - g[0] - tau_e[0],
-               a1 * f0 + b1 * f1 + c1 * f2 + d1 * f3 - v[1] - g[1] - tau_e[1],
-               a2 * f0 + b2 * f1 + c2 * f2 + d2 * f3 - v[2] - g[2] - tau_e[2]]
+        # what acts besides the actuators, in the tau_e convention of eq. 14
+        tau_out = tau_e
         if self._environment:                      # the wall and the friction
-            env = self.environment_torque(np.array((tx, ty, tz)), np.array((dx, dy, dz)))
-            rhs = [r - float(e) for r, e in zip(rhs, env)]
-        joint = self.joint_stop_torque((tx, ty, tz), (dx, dy, dz))
+            env = self.environment_torque(np.array(theta), np.array(theta_dot))
+            tau_out = [t + float(e) for t, e in zip(tau_out, env)]
+        joint = self.joint_stop_torque(theta, theta_dot)
         if joint is not None:                      # the passive joint's end stop
-            rhs = [r + float(t) for r, t in zip(rhs, joint)]
+            tau_out = [t - float(j) for t, j in zip(tau_out, joint)]
             stop |= JOINT_STOP
-        theta_ddot = solve_spd3_floats(m6, rhs)    # seed eq. 14
-        if self.holding or self.tau_f <= 0.0:
+        # seed eqs. 14-15: M theta_ddot = (dl/dtheta)^T F - V - G - tau_e
+        theta_ddot = self.dynamics.forward_dynamics_floats(theta, theta_dot, jt, f_total,
+                                                           tau_out)
+        if held is not None or self.tau_f <= 0.0:
             f_dot = [0.0] * 4
         else:
             f_dot = [(c - f) / self.tau_f for c, f in zip(f_cmd, forces)]
@@ -369,9 +366,12 @@ class PlantSimulator:
         h = dt / substeps
         y = [*self.theta.tolist(), *self.theta_dot.tolist(), *np.asarray(f0, float).tolist()]
         f_cmd_list, tau_e_list = np.asarray(f_cmd, float).tolist(), tau_e.tolist()
+        held = ((self.hold_forces.tolist(), np.asarray(self.hold_lengths, float).tolist())
+                if self.holding else None)
         stop_any = 0
         for _ in range(substeps):
-            y, stop = rk4_step_flat(lambda a: self._derivative(a, f_cmd_list, tau_e_list), y, h)
+            y, stop = rk4_step_flat(
+                lambda a: self._derivative(a, f_cmd_list, tau_e_list, held), y, h)
             stop_any |= stop
         th, thd, f = np.array(y[:3]), np.array(y[3:6]), np.array(y[6:])
         if self.tau_f <= 0.0 and not self.holding:

@@ -192,6 +192,23 @@ def test_model_agrees_with_numpy_forms(case):
         np.testing.assert_allclose(g, dyn.gravity(t), rtol=1e-12, atol=1e-13)
 
 
+def test_forward_dynamics_floats_is_forward_dynamics(case):
+    """Eq. 14 in floats (the plants' RK4 stages) against its numpy form, with actuator_torque."""
+    _, dyn = case
+    rng = np.random.default_rng(34)
+    for t, td in SAMPLES:
+        forces = rng.uniform(-500.0, 500.0, 4)
+        tau_e = rng.normal(0.0, 5.0, 3)
+        _, _, jt = dyn.kinematics.jacobians_floats(*t)
+        got = dyn.forward_dynamics_floats(t.tolist(), td.tolist(), jt, forces.tolist(),
+                                          tau_e.tolist())
+        want = dyn.forward_dynamics(t, td, dyn.actuator_torque(t, forces), tau_e)
+        # the same terms summed in another order: rounding of the largest one, through M^-1
+        scale = np.abs(np.linalg.solve(dyn.mass_matrix(t),
+                                       np.abs(dyn.actuator_torque(t, np.abs(forces))))).max()
+        np.testing.assert_allclose(got, want, rtol=0, atol=64 * EPS * max(scale, 1.0))
+
+
 # ----------------------------------------------------------------------------- Coriolis
 def test_coriolis_is_the_christoffel_form(case):
     p, dyn = case

@@ -167,12 +167,17 @@ def _swing_twist(theta):
     return math.cos(tx) * math.cos(ty), (cx, sx, cy, sy, cz, sz), w, z
 
 
-def tilt_twist_angles(theta) -> tuple[float, float]:
-    """Return the tilt and the twist of R(theta) [rad] (tilt_twist without the gradients)."""
-    c, _, w, z = _swing_twist(theta)
+def _angles(c, w, z) -> tuple[float, float]:
+    """Return (tilt, twist) from cos(tilt) and the quaternion's (w, z) (_swing_twist)."""
     if w < 0.0:                      # q and -q are one rotation: the twist in (-pi, pi]
         w, z = -w, -z
     return math.acos(max(-1.0, min(1.0, c))), 2.0 * math.atan2(z, w)
+
+
+def tilt_twist_angles(theta) -> tuple[float, float]:
+    """Return the tilt and the twist of R(theta) [rad] (tilt_twist without the gradients)."""
+    c, _, w, z = _swing_twist(theta)
+    return _angles(c, w, z)
 
 
 def tilt_twist(theta) -> tuple[float, float, np.ndarray, np.ndarray]:
@@ -186,12 +191,12 @@ def tilt_twist(theta) -> tuple[float, float, np.ndarray, np.ndarray]:
     range is a cone of the tilt and a band of the twist (shoulder_description passive_joint).
     Gradients: d tilt / d theta and d twist / d theta (3 each); the tilt's is zero at tilt 0.
     """
-    tilt, twist = tilt_twist_angles(theta)
+    c, (cx, sx, cy, sy, cz, sz), w, z = _swing_twist(theta)
+    tilt, twist = _angles(c, w, z)
     tx, ty = float(theta[0]), float(theta[1])
     st = math.sin(tilt)
     d_tilt = (np.zeros(3) if st < 1e-12 else
               np.array([math.sin(tx) * math.cos(ty), math.cos(tx) * math.sin(ty), 0.0]) / st)
-    _, (cx, sx, cy, sy, cz, sz), w, z = _swing_twist(theta)
     dw = 0.5 * np.array([-cz * cy * sx + sz * sy * cx, -cz * sy * cx + sz * cy * sx,
                          -sz * cy * cx + cz * sy * sx])
     dz = 0.5 * np.array([-sz * cy * sx - cz * sy * cx, -sz * sy * cx - cz * cy * sx,

@@ -134,15 +134,6 @@ class PlausibilityChecks:
                     f'{name} rate {v:.4g} rad/s exceeds {vmax:.4g} rad/s (the fastest the '
                     f'actuators can drive the platform across the workspace)')
 
-    def torque_capacity(self, theta, jacobian=None) -> np.ndarray:
-        """
-        Return, per generalized axis, sum_j |J_ji| F_max [N m].
-
-        J = dl/dtheta at theta, or the one given.
-        """
-        j = self.kin.jacobian_theta(theta) if jacobian is None else jacobian
-        return np.abs(j).sum(axis=0) * self.fmax
-
     def acceleration(self, theta, theta_dot, theta_ddot, length_accel_sigma: float):
         """
         M theta_ddot + V + G within capacity + external bound + k sigma of the noise.
@@ -156,6 +147,7 @@ class PlausibilityChecks:
         a0, a1, a2 = (float(a) for a in theta_ddot)
         implied = [r0 * a0 + r1 * a1 + r2 * a2 + v[k] + g[k] for k, (r0, r1, r2) in enumerate(m)]
         _, _, jt = self.kin.jacobians_floats(*th)                  # dl/dtheta, 4 rows
+        # the actuators' capacity per generalized axis, sum_j |J_ji| F_max [N m]
         cap = [sum(abs(row[k]) for row in jt) * self.fmax for k in range(3)]
         # the external bound, generalized: |E^T tau_base| <= |E|^T |tau_base|
         e = euler_rate_matrix(th).tolist()

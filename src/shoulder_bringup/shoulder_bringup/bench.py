@@ -190,13 +190,9 @@ def bringup_cmd(args: list[str]) -> list[str]:
 
 
 def separate_by_default(args: list[str]) -> bool:
-    """
-    Return True if bringup with args would compose by default but bench means separate.
-
-    Realtime with the simulated plant and neither --compose nor --separate (cli.parse_args).
-    """
-    return ('realtime' in args and '--compose' not in args and '--separate' not in args
-            and '--no-plant' not in args)
+    """Return True if bringup with args would compose by default but bench means separate."""
+    from shoulder_bringup import cli
+    return cli.parse_args(args).composed_by_default
 
 
 def run_bringup(workdir: str, name: str, extra: list[str], *,

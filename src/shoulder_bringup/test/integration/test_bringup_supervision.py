@@ -111,12 +111,20 @@ def running(procs, p, sim_t: float = 1.0):
         time.sleep(0.1)
 
 
-def held_after(recording: Path, t_fault: float):
-    """Largest deviation of the true orientation from its value at t_fault, after t_fault."""
+def held_after(recording: Path, t_fault: float, log: str = ''):
+    """
+    Largest deviation of the true orientation from its value at t_fault, after t_fault.
+
+    log: bringup's, shown when the recording ends too soon after the fault.
+    """
     a = topic_arrays(read_recording(str(recording), allow_truncated=True))
     tr = a['true_state']
     after = tr['t'] >= t_fault
-    assert after.sum() > 10, 'the recording holds no samples after the fault'
+    assert after.sum() > 10, (
+        f'the recording holds {after.sum()} true_state samples after the fault at t = '
+        f'{t_fault:.3f} s (true_state {tr["t"][0]:.3f} .. {tr["t"][-1]:.3f} s, '
+        f'{len(tr["t"])} samples; actuator_states up to {a["actuator_states"]["t"][-1]:.3f} s)'
+        f'\n{log[-4000:]}')
     ref = tr['position'][np.argmax(after)]
     return float(np.max(np.abs(tr['position'][after] - ref))), tr
 
@@ -143,7 +151,7 @@ def test_estimator_killed_mid_run(procs, tmp_path):
     nothing_left(out)
     rec = out / 'recording.mcap'
     read_recording(str(rec), allow_truncated=False)       # finished and readable
-    dev, _ = held_after(rec, fault_time(rec))
+    dev, _ = held_after(rec, fault_time(rec), log)
     assert dev < HOLD_TOLERANCE, f'the platform moved {dev:.4f} rad after the fault'
 
 
@@ -176,7 +184,7 @@ def test_hung_child_detected_and_nothing_jumps(procs, tmp_path, victim):
         assert 'impedance_controller deactivated: no command from now on' in log, log
     nothing_left(out)
     rec = out / 'recording.mcap'
-    dev, _ = held_after(rec, fault_time(rec))
+    dev, _ = held_after(rec, fault_time(rec), log)
     assert dev < HOLD_TOLERANCE, f'the platform moved {dev:.4f} rad after the fault'
 
 

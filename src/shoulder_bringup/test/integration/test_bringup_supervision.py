@@ -111,6 +111,11 @@ def running(procs, p, sim_t: float = 1.0):
         time.sleep(0.1)
 
 
+def span(t) -> str:
+    """Say the time range of a recorded topic."""
+    return f'{len(t)} samples, {t[0]:.3f} .. {t[-1]:.3f} s' if len(t) else 'no samples'
+
+
 def held_after(recording: Path, t_fault: float, log: str = ''):
     """
     Largest deviation of the true orientation from its value at t_fault, after t_fault.
@@ -122,9 +127,8 @@ def held_after(recording: Path, t_fault: float, log: str = ''):
     after = tr['t'] >= t_fault
     assert after.sum() > 10, (
         f'the recording holds {after.sum()} true_state samples after the fault at t = '
-        f'{t_fault:.3f} s (true_state {tr["t"][0]:.3f} .. {tr["t"][-1]:.3f} s, '
-        f'{len(tr["t"])} samples; actuator_states up to {a["actuator_states"]["t"][-1]:.3f} s)'
-        f'\n{log[-4000:]}')
+        f'{t_fault:.3f} s (true_state {span(tr["t"])}, actuator_states '
+        f'{span(a["actuator_states"]["t"])})\n{log[-4000:]}')
     ref = tr['position'][np.argmax(after)]
     return float(np.max(np.abs(tr['position'][after] - ref))), tr
 

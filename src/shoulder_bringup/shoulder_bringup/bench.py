@@ -190,9 +190,14 @@ def bringup_cmd(args: list[str]) -> list[str]:
 
 
 def separate_by_default(args: list[str]) -> bool:
-    """Return True if bringup with args would compose by default but bench means separate."""
+    """
+    Return True if bringup with args would compose by default but bench means separate.
+
+    Asks cli's rule on the parsed flags, not parse_args: that refuses the flags which need
+    --separate in realtime (--one-control-process, the levers' rows) before bench adds it.
+    """
     from shoulder_bringup import cli
-    return cli.parse_args(args).composed_by_default
+    return cli.composed_by_default(cli.parser().parse_args(args))
 
 
 def run_bringup(workdir: str, name: str, extra: list[str], *,

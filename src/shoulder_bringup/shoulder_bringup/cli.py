@@ -133,6 +133,16 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def composed_by_default(a: argparse.Namespace) -> bool:
+    """
+    Tell whether bringup composes the nodes only because of the realtime default.
+
+    Realtime with the simulated plant runs composed unless --separate (docs/running.md); a
+    parsed but unchecked command line (parser().parse_args) is enough.
+    """
+    return a.mode == 'realtime' and not a.no_plant and not a.compose and not a.separate
+
+
 def parse_args(argv) -> argparse.Namespace:
     """Return the command line, checked (argparse exits 2 with the usage on a bad one)."""
     ap = parser()
@@ -152,9 +162,7 @@ def parse_args(argv) -> argparse.Namespace:
                  f'({contract.HEARTBEAT_PERIOD:g} s)')
     if a.compose and a.separate:
         ap.error('--compose and --separate exclude each other')
-    # realtime with the simulated plant runs composed unless --separate (docs/running.md)
-    a.composed_by_default = (a.mode == 'realtime' and not a.no_plant and not a.compose
-                             and not a.separate)
+    a.composed_by_default = composed_by_default(a)
     for option, given in (('--one-control-process', a.one_control_process),
                           ('--reactivate-after', a.reactivate_after)):
         if given and a.composed_by_default:

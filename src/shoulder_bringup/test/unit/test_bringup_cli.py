@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from shoulder_bringup import cli
+from shoulder_bringup import bench, cli
 from shoulder_bringup.monitor import json_value
 from shoulder_bringup.node_parameters import node_parameters, torque_connections
 from shoulder_contract import contract
@@ -48,6 +48,20 @@ def test_options_that_need_separate_processes_say_so(argv, says, capsys):
     assert exc.value.code == 2
     err = ' '.join(capsys.readouterr().err.split())
     assert says in err and ('--separate' in err)
+
+
+@pytest.mark.parametrize('label, extra', bench.LEVERS)
+def test_bench_runs_its_separate_rows_separate(label, extra):
+    """Every lever row is a command bringup takes once bench adds --separate where needed."""
+    if extra[:1] == ['lockstep']:
+        args = ['--mode', 'lockstep'] + extra[1:]
+    else:
+        args = ['--mode', 'realtime', '--rate', '1000'] + extra
+    assert bench.separate_by_default(args) == (args[1] == 'realtime')
+    if bench.separate_by_default(args):
+        args = args + ['--separate']
+    a = cli.parse_args(args)
+    assert not a.compose, label
 
 
 @pytest.mark.parametrize('bad', ['shoulder', '/2x', '/a//b', '/a-b', ''])
